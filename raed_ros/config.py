@@ -1,0 +1,122 @@
+"""Configuration files: one YAML format for in-process runs and for the nodes.
+
+A config file is a ROS 2 parameter file, so the same file works with
+``--ros-args --params-file FILE`` and with ``raed run --config FILE``::
+
+    /**:
+      ros__parameters:
+        scenario: air_hockey
+        aurora:
+          iterations: 100
+
+Nested keys are ROS parameter namespaces: ``aurora.iterations`` above. Every
+section maps onto a dataclass of defaults (``cell``, ``model``, ``training``,
+``aurora``...), built with :func:`build_dataclass`, which rejects unknown keys
+and values of the wrong type with a message naming the key.
+"""
+
+import dataclasses
+import pathlib
+import typing
+
+import yaml
+
+WILDCARD_NODE = '/**'
+
+
+def flatten(tree, prefix=''):
+    """Turn nested dicts into ``{'a.b.c': value}``, the ROS parameter naming."""
+    flat = {}
+    for key, value in tree.items():
+        name = f'{prefix}{key}'
+        if isinstance(value, dict):
+            flat.update(flatten(value, name + '.'))
+        else:
+            flat[name] = value
+    return flat
+
+
+def load_parameters(path, node_name=None):
+    """Read a ROS 2 parameter file and return its parameters, flattened.
+
+    Parameters under ``/**`` apply to every node; those under ``node_name`` (when
+    given) override them, as ``--params-file`` does.
+    """
+    path = pathlib.Path(path)
+    try:
+        document = yaml.safe_load(path.read_text()) or {}
+    except yaml.YAMLError as error:
+        raise ValueError(f'config {path}: not valid YAML: {error}') from error
+    if not isinstance(document, dict):
+        raise ValueError(f'config {path}: expected a mapping of node names')
+    flat = {}
+    for node in (WILDCARD_NODE, node_name):
+        if node is None or node not in document:
+            continue
+        section = document[node]
+        if not isinstance(section, dict) or 'ros__parameters' not in section:
+            raise ValueError(f'config {path}: node {node!r} has no ros__parameters')
+        flat.update(flatten(section['ros__parameters'] or {}))
+    return flat
+
+
+def section(flat, prefix):
+    """Return the keys of ``flat`` under ``prefix.``, with the prefix removed."""
+    dotted = prefix + '.'
+    return {key[len(dotted):]: value for key, value in flat.items() if key.startswith(dotted)}
+
+
+def _coerce(name, value, annotation):
+    origin = typing.get_origin(annotation)
+    if origin is typing.Union:  # Optional[X]
+        options = [a for a in typing.get_args(annotation) if a is not type(None)]
+        if value is None:
+            return None
+        return _coerce(name, value, options[0])
+    if annotation is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if annotation is int and isinstance(value, int) and not isinstance(value, bool):
+        return value
+    if annotation is bool and isinstance(value, bool):
+        return value
+    if annotation is str and isinstance(value, str):
+        return value
+    if origin in (tuple, list) and isinstance(value, (list, tuple)):
+        args = typing.get_args(annotation)
+        item = args[0] if args else typing.Any
+        if item is typing.Any:
+            return tuple(value) if origin is tuple else list(value)
+        items = [_coerce(f'{name}[{i}]', v, item) for i, v in enumerate(value)]
+        return tuple(items) if origin is tuple else items
+    if annotation is typing.Any:
+        return value
+    raise ValueError(f'{name}: expected {getattr(annotation, "__name__", annotation)}, '
+                     f'got {value!r}')
+
+
+def build_dataclass(cls, values, prefix=''):
+    """Build dataclass ``cls`` from defaults overridden by ``values``.
+
+    Unknown keys and values of the wrong type raise ``ValueError`` naming the
+    key, so a typo in a YAML file is an error rather than a silent default.
+    """
+    hints = typing.get_type_hints(cls)
+    fields = {f.name for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(values) - fields)
+    if unknown:
+        raise ValueError(f'unknown parameter(s) {", ".join(prefix + k for k in unknown)}; '
+                         f'known: {", ".join(sorted(fields))}')
+    kwargs = {key: _coerce(prefix + key, value, hints[key]) for key, value in values.items()}
+    return cls(**kwargs)
+
+
+def to_parameters(instance, prefix=''):
+    """Flatten a dataclass to ``{'prefix.field': value}`` (tuples become lists)."""
+    flat = {}
+    for field in dataclasses.fields(instance):
+        value = getattr(instance, field.name)
+        if dataclasses.is_dataclass(value):
+            flat.update(to_parameters(value, f'{prefix}{field.name}.'))
+        else:
+            flat[prefix + field.name] = list(value) if isinstance(value, tuple) else value
+    return flat

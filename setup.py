@@ -1,0 +1,35 @@
+"""ament_python package definition for raed_ros."""
+
+import glob
+
+from setuptools import find_packages, setup
+
+PACKAGE = 'raed_ros'
+
+setup(
+    name=PACKAGE,
+    version='0.1.0',
+    packages=find_packages(exclude=['test', 'test.*']),
+    data_files=[
+        ('share/ament_index/resource_index/packages', ['resource/' + PACKAGE]),
+        ('share/' + PACKAGE, ['package.xml']),
+        ('share/' + PACKAGE + '/config', glob.glob('config/*.yaml')),
+        ('share/' + PACKAGE + '/launch', glob.glob('launch/*.launch.py')),
+    ],
+    package_data={PACKAGE: ['config/*.yaml']},
+    install_requires=['setuptools'],
+    zip_safe=True,
+    maintainer='raed_ros maintainers',
+    maintainer_email='maintainers@raed-ros.org',
+    description='Simulated robot cell and AURORA with AE / RAED representations.',
+    license='Apache-2.0',
+    tests_require=['pytest'],
+    entry_points={
+        'console_scripts': [
+            'raed = raed_ros.cli:main',
+            'simulator_node = raed_ros.nodes.simulator_node:main',
+            'distraction_node = raed_ros.nodes.distraction_node:main',
+            'aurora_node = raed_ros.nodes.aurora_node:main',
+        ],
+    },
+)
