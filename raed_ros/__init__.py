@@ -1,4 +1,5 @@
-"""raed_ros: distraction-robust behaviour representations in a simulated robot cell.
+"""
+raed_ros: distraction-robust behaviour representations in a simulated robot cell.
 
 The core (``raed_ros.cell``, ``raed_ros.models``, ``raed_ros.aurora``) is plain
 Python with no ROS import; ``raed_ros.nodes`` holds the thin ROS 2 adapters.

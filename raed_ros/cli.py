@@ -1,4 +1,5 @@
-"""The ``raed`` command line: one entry point, one subcommand per job.
+"""
+The ``raed`` command line: one entry point, one subcommand per job.
 
 Each subcommand lives in its own module exposing ``add_arguments(parser)`` and
 ``main(args) -> int``; modules are imported only when their command runs, so

@@ -1,4 +1,5 @@
-"""Configuration files: one YAML format for in-process runs and for the nodes.
+"""
+Configuration files: one YAML format for in-process runs and for the nodes.
 
 A config file is a ROS 2 parameter file, so the same file works with
 ``--ros-args --params-file FILE`` and with ``raed run --config FILE``::
@@ -37,7 +38,8 @@ def flatten(tree, prefix=''):
 
 
 def load_parameters(path, node_name=None):
-    """Read a ROS 2 parameter file and return its parameters, flattened.
+    """
+    Read a ROS 2 parameter file and return its parameters, flattened.
 
     Parameters under ``/**`` apply to every node; those under ``node_name`` (when
     given) override them, as ``--params-file`` does.
@@ -95,7 +97,8 @@ def _coerce(name, value, annotation):
 
 
 def build_dataclass(cls, values, prefix=''):
-    """Build dataclass ``cls`` from defaults overridden by ``values``.
+    """
+    Build dataclass ``cls`` from defaults overridden by ``values``.
 
     Unknown keys and values of the wrong type raise ``ValueError`` naming the
     key, so a typo in a YAML file is an error rather than a silent default.

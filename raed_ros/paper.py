@@ -1,4 +1,5 @@
-"""The paper's numbers, Tables 1-5, in one place.
+"""
+The paper's numbers, Tables 1-5, in one place.
 
 Every other module takes its defaults from here, so a reader can check the
 implementation against the paper line by line. Each constant names the table
@@ -17,7 +18,8 @@ ETA_CROSSOVER = 15.0                  # Table 1, "eta_c (Cross-Over Parameter)"
 COLLECTION_TARGET_SIZE = 8000         # Table 1, "Collection Target Size"
 CONTROLLER_LOW = 0.0                  # Table 1, "controller Range of Possible Values"
 CONTROLLER_HIGH = 1.0                 # Table 1, "controller Range of Possible Values"
-BATCH_SIZE_CONTROLLERS = 256          # Table 1, "Number of Newly Generated controllers each Iteration"
+# Table 1, "Number of Newly Generated controllers each Iteration"
+BATCH_SIZE_CONTROLLERS = 256
 FIRST_TRAINING_ITERATION = 10         # Table 1, "First AE / RAED Training iteration"
 TRAINING_FREQUENCY = 10               # Table 1, "Frequency of AE / RAED Training"
 ITERATIONS_OBJECT_ARRANGEMENT = 4000  # Table 1, "Number of Iterations (Object Arrangement Task)"
@@ -29,7 +31,8 @@ LEARNING_RATE = 1e-4                  # Table 4, "Learning Rate"
 ADAM_BETAS = (0.9, 0.999)             # Table 4, "Adam Betas"
 VALIDATION_SET_SIZE = 0.8             # Table 4, "Validation Set Size (% of total dataset)"
 MAX_EPOCHS = 5000                     # Table 4, "Maximum Number of Training Epochs"
-EARLY_STOPPING_WINDOW = 5             # Table 4, "Early Stopping Criterion" (running mean over 5 epochs)
+# Table 4, "Early Stopping Criterion": running mean of the validation errors over 5 epochs
+EARLY_STOPPING_WINDOW = 5
 
 # --- Table 5: Box2D configuration (half sizes per Box2D convention) ----------
 GRAVITY = (0.0, 0.0)                  # Table 5, "Gravity"
@@ -50,7 +53,8 @@ PUCK_START = (3.55, 3.0)              # Table 5, "Scenario 1 Non-Random Puck Sta
 ARRANGEMENT_OBJECT_DENSITY = 0.8      # Table 5, "Scenario 2 Object Density"
 ARRANGEMENT_MAX_FORCE = 70.0          # Table 5, "Scenario 2 Maximum Force"
 ARRANGEMENT_LINEAR_DAMPING = 1.8      # Table 5, "Scenario 2 Linear Damping"
-ARRANGEMENT_OBJECT_STARTS = ((3.55, 3.0), (2.55, 1.7))  # Table 5, "Scenario 2 Object 1/2 Start Position"
+# Table 5, "Scenario 2 Object 1 Start Position", "Scenario 2 Object 2 Start Position"
+ARRANGEMENT_OBJECT_STARTS = ((3.55, 3.0), (2.55, 1.7))
 
 # --- Sections 4.1-4.2: scenario facts stated in the text --------------------
 ARM_BASE_POSITION = (2.5, 2.5)        # Sec. 4: "a robot arm mounted in the center of a table"

@@ -1,4 +1,5 @@
-"""The configuration of one AURORA run, shared by ``raed run`` and the nodes.
+"""
+The configuration of one AURORA run, shared by ``raed run`` and the nodes.
 
 A run is (scenario, method, environment stochasticity, seed) plus one section
 per part of the system, each a dataclass of defaults owned by that part:
@@ -68,7 +69,8 @@ def validate_top_level(scenario, method, stochasticity, seed):
 
 
 def from_parameters(flat, ignore=()):
-    """Build a :class:`RunConfig` from flat parameters.
+    """
+    Build a :class:`RunConfig` from flat parameters.
 
     Keys listed in ``ignore`` (a node's own parameters, say) are skipped; any
     other unknown key is an error naming it.

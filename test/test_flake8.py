@@ -1,7 +1,7 @@
 """ament_flake8 over the package, the tests and setup.py."""
 
-import pytest
 from ament_flake8.main import main_with_errors
+import pytest
 
 PATHS = ['raed_ros', 'test', 'setup.py', 'launch']
 

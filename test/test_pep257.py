@@ -1,7 +1,7 @@
 """ament_pep257 over the package, the tests and setup.py."""
 
-import pytest
 from ament_pep257.main import main
+import pytest
 
 PATHS = ['raed_ros', 'test', 'setup.py', 'launch']
 
