@@ -1,0 +1,1 @@
+"""Benchmarks behind `raed bench ...`: each prints JSON lines, the last a summary."""
