@@ -1,0 +1,110 @@
+"""
+The sweep plan: every (method, stochasticity level, repetition) of one scenario.
+
+Each run gets its own seed from a fixed formula (:func:`seed_for`) that depends
+only on the method's name, the level and the repetition, never on which other
+methods or levels are in the sweep. So a sweep can be widened later (another
+method, another level) in the same output directory and the runs already there
+stay valid, and any run can be repeated alone from its row in summary.csv.
+"""
+
+import dataclasses
+
+from raed_ros import paper
+
+# Levels are keyed in per-mille: 0.001 is finer than any level the paper uses
+# (0, 0.25, 0.5, 0.75, 1) and keeps run names and seeds exact.
+LEVEL_RESOLUTION = 1000
+# Repetitions per (method, level); the paper uses 5 (Sec. 4.3), 100 leaves room.
+MAX_REPS = 100
+DEFAULT_LEVELS = (0.0, 0.25, 0.5, 0.75, 1.0)  # Fig. 3 / Fig. 6 x-axis
+DEFAULT_REPS = 5                               # Sec. 4.3: "5 repetitions of each evaluation"
+
+
+@dataclasses.dataclass(frozen=True)
+class Job:
+    """One AURORA run of the sweep."""
+
+    scenario: str
+    method: str
+    level: float  # environment stochasticity p
+    rep: int
+    seed: int
+
+    @property
+    def name(self):
+        """Return the run's directory name, e.g. ``raed_p0.250_rep3``."""
+        return f'{self.method}_p{self.level:.3f}_rep{self.rep}'
+
+
+def level_key(level):
+    """Return the level in per-mille, the integer used in seeds and names."""
+    return int(round(float(level) * LEVEL_RESOLUTION))
+
+
+def seed_for(method, level, rep, base_seed=0):
+    """
+    Return the seed of run (method, level, rep).
+
+    ``base + rep + MAX_REPS * (permille + (LEVEL_RESOLUTION + 1) * method_index)``
+    with ``method_index`` the method's position in ``paper.METHODS``: distinct for
+    every (method, level, rep) and stable when the sweep grows.
+    """
+    method_index = paper.METHODS.index(method)
+    return int(base_seed + rep
+               + MAX_REPS * (level_key(level) + (LEVEL_RESOLUTION + 1) * method_index))
+
+
+def parse_methods(text):
+    """Parse ``'ae,raed'`` into a tuple; unknown or repeated names raise ValueError."""
+    methods = tuple(m.strip() for m in str(text).split(',') if m.strip())
+    if not methods:
+        raise ValueError('--methods: give at least one method')
+    unknown = [m for m in methods if m not in paper.METHODS]
+    if unknown:
+        raise ValueError(f'--methods: unknown {", ".join(unknown)}; '
+                         f'expected some of {", ".join(paper.METHODS)}')
+    if len(set(methods)) != len(methods):
+        raise ValueError(f'--methods: a method is listed twice in {text!r}')
+    return methods
+
+
+def parse_levels(text):
+    """Parse ``'0,0.5,1'`` into sorted floats in [0, 1]; bad or repeated levels raise."""
+    levels = []
+    for part in str(text).split(','):
+        part = part.strip()
+        if not part:
+            continue
+        try:
+            level = float(part)
+        except ValueError:
+            raise ValueError(f'--stochasticity: {part!r} is not a number') from None
+        if not 0.0 <= level <= 1.0:
+            raise ValueError(f'--stochasticity: {part} is outside [0, 1]')
+        levels.append(level)
+    if not levels:
+        raise ValueError('--stochasticity: give at least one level')
+    keys = [level_key(level) for level in levels]
+    if len(set(keys)) != len(keys):
+        raise ValueError(f'--stochasticity: levels repeat (at {1 / LEVEL_RESOLUTION} '
+                         f'resolution) in {text!r}')
+    return tuple(k / LEVEL_RESOLUTION for k in sorted(keys))
+
+
+def make_plan(scenario, methods, levels, reps, base_seed=0):
+    """Return the jobs of a sweep, repetition-major so a partial sweep covers every cell."""
+    if scenario not in paper.SCENARIOS:
+        raise ValueError(f'--scenario: unknown {scenario!r}; expected one of '
+                         f'{", ".join(paper.SCENARIOS)}')
+    if isinstance(reps, bool) or not isinstance(reps, int) or not 1 <= reps <= MAX_REPS:
+        raise ValueError(f'--reps: must be an integer in [1, {MAX_REPS}], got {reps!r}')
+    if isinstance(base_seed, bool) or not isinstance(base_seed, int) or base_seed < 0:
+        raise ValueError(f'--base-seed: must be a non-negative integer, got {base_seed!r}')
+    jobs = []
+    for rep in range(reps):
+        for level in levels:
+            for method in methods:
+                jobs.append(Job(scenario, method, level_key(level) / LEVEL_RESOLUTION, rep,
+                                seed_for(method, level, rep, base_seed)))
+    return jobs

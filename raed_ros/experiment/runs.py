@@ -1,0 +1,100 @@
+"""
+From a sweep job to a run: its resolved config, its directory, its state.
+
+A job's RunConfig is the preset (``config/{preset}_{scenario}.yaml``) plus the
+sweep's overrides plus the job's own scenario, method, stochasticity and seed.
+The resolved config is written to ``OUT/configs/NAME.yaml`` before the run
+starts; a later call that would resolve it differently is refused, so one
+output directory never mixes runs made with different settings.
+"""
+
+import json
+import pathlib
+import sys
+
+from raed_ros import run_config as run_config_io
+import yaml
+
+PRESETS = ('cpu', 'paper')
+_REPO_CONFIG = pathlib.Path(__file__).resolve().parents[2] / 'config'
+_SHARE_CONFIG = pathlib.Path(sys.prefix) / 'share' / 'raed_ros' / 'config'
+
+
+def preset_path(scenario, preset):
+    """Return ``config/{preset}_{scenario}.yaml`` from the source tree or the install."""
+    if preset not in PRESETS:
+        raise ValueError(f'--preset: unknown {preset!r}; expected one of {", ".join(PRESETS)}')
+    name = f'{preset}_{scenario}.yaml'
+    for folder in (_REPO_CONFIG, _SHARE_CONFIG):
+        if (folder / name).is_file():
+            return folder / name
+    raise ValueError(f'--preset: no {name} in {_REPO_CONFIG} or {_SHARE_CONFIG}')
+
+
+def parse_overrides(pairs):
+    """Turn ``['aurora.iterations=20', ...]`` into a dict, values parsed as YAML scalars."""
+    overrides = {}
+    for pair in pairs or ():
+        key, sep, value = pair.partition('=')
+        if not sep or not key.strip():
+            raise ValueError(f'--set: expected key=value, got {pair!r}')
+        overrides[key.strip()] = yaml.safe_load(value)
+    return overrides
+
+
+def job_config(job, preset_file, overrides):
+    """Return the job's RunConfig; the job's own fields win over any override."""
+    flat = dict(overrides)
+    flat.update(scenario=job.scenario, method=job.method,
+                stochasticity=float(job.level), seed=job.seed)
+    return run_config_io.load(preset_file, flat)
+
+
+def to_yaml(run_config):
+    """Return the RunConfig as a ROS 2 parameter file (``/**: ros__parameters``)."""
+    tree = {}
+    for key, value in run_config.to_parameters().items():
+        *heads, leaf = key.split('.')
+        node = tree
+        for head in heads:
+            node = node.setdefault(head, {})
+        node[leaf] = value
+    return yaml.safe_dump({'/**': {'ros__parameters': tree}}, sort_keys=False)
+
+
+def write_config(run_config, path):
+    """
+    Write the job's config to ``path``, or check it matches the one already there.
+
+    Raises ValueError when an earlier call of the sweep wrote a different config
+    for the same run, naming the parameters that differ.
+    """
+    path = pathlib.Path(path)
+    text = to_yaml(run_config)
+    if path.is_file():
+        before = run_config_io.load(path).to_parameters()
+        now = run_config.to_parameters()
+        changed = sorted(k for k in set(before) | set(now) if before.get(k) != now.get(k))
+        if changed:
+            raise ValueError(f'{path} was written by an earlier sweep with other settings '
+                             f'({", ".join(changed)}); use another --out')
+        return path
+    path.parent.mkdir(parents=True, exist_ok=True)
+    temporary = path.with_suffix('.tmp')
+    temporary.write_text(text)
+    temporary.replace(path)
+    return path
+
+
+def read_summary(run_dir):
+    """Return the run's summary.json as a dict, or None while the run is unfinished."""
+    path = pathlib.Path(run_dir) / 'summary.json'
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def has_checkpoint(run_dir):
+    """Tell whether an unfinished run left a checkpoint to resume from."""
+    return (pathlib.Path(run_dir) / 'checkpoint.pt').is_file()

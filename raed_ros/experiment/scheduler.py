@@ -1,0 +1,142 @@
+"""
+Run the sweep's AURORA runs as parallel child processes, with one progress bar.
+
+Each run is a separate process (``python -m raed_ros.experiment.worker`` or
+``raed cell``), not a multiprocessing worker: runs start their own simulator
+workers and ROS nodes, which daemonic pool workers may not do, and a child
+process can be stopped alone with SIGTERM (it checkpoints) and resumed later.
+Progress is read from each run's metrics.csv, so it works for both kinds.
+"""
+
+import dataclasses
+import os
+import pathlib
+import signal
+import subprocess
+import time
+
+from raed_ros.experiment.progress import format_duration, ProgressBar
+
+POLL_S = 0.5
+# After SIGTERM a run writes its checkpoint; give it this long before SIGKILL.
+STOP_GRACE_S = 60.0
+
+
+@dataclasses.dataclass
+class Task:
+    """One run to execute: its command line, where it writes, how long it is."""
+
+    name: str
+    command: list
+    run_dir: pathlib.Path
+    log_path: pathlib.Path
+    iterations: int
+    env: dict = None
+
+
+@dataclasses.dataclass
+class Outcome:
+    """How a task ended: return code (None if never started) and wall time."""
+
+    name: str
+    returncode: int = None
+    wall_s: float = 0.0
+
+
+def iterations_done(run_dir, cap):
+    """Return the data rows in ``run_dir/metrics.csv`` (one per iteration), at most ``cap``."""
+    path = pathlib.Path(run_dir) / 'metrics.csv'
+    try:
+        with open(path, 'rb') as handle:
+            rows = sum(1 for line in handle if line.strip()) - 1
+    except OSError:
+        return 0
+    return max(0, min(cap, rows))
+
+
+class _Stop(Exception):
+    """SIGTERM / SIGINT reached the sweep."""
+
+
+def _raise_stop(signum, frame):
+    raise _Stop(signal.Signals(signum).name)
+
+
+def run_tasks(tasks, parallel, progress=None, done_runs=0, done_iterations=0,
+              total_runs=None):
+    """
+    Run ``tasks`` with at most ``parallel`` at a time; return their outcomes by name.
+
+    ``done_runs`` / ``done_iterations`` count work finished before (skipped runs),
+    so the bar covers the whole sweep. On SIGINT or SIGTERM every child gets
+    SIGTERM (runs checkpoint on it), then SIGKILL after STOP_GRACE_S, and
+    KeyboardInterrupt is raised.
+    """
+    if parallel < 1:
+        raise ValueError(f'--jobs: must be at least 1, got {parallel}')
+    total_runs = len(tasks) + done_runs if total_runs is None else total_runs
+    if progress is None:
+        total_iterations = done_iterations + sum(t.iterations for t in tasks)
+        progress = ProgressBar(total_runs, total_iterations)
+    pending = list(tasks)
+    running = {}  # name -> (task, Popen, log handle, start time)
+    outcomes = {t.name: Outcome(t.name) for t in tasks}
+    failed = 0
+    previous = {sig: signal.signal(sig, _raise_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        while pending or running:
+            while pending and len(running) < parallel:
+                task = pending.pop(0)
+                task.log_path.parent.mkdir(parents=True, exist_ok=True)
+                log = open(task.log_path, 'ab')
+                env = dict(os.environ, **(task.env or {}))
+                # A new session: a terminal's Ctrl-C reaches the sweep only, which then
+                # stops each child in order instead of all of them at once.
+                child = subprocess.Popen(task.command, stdout=log, stderr=subprocess.STDOUT,
+                                         stdin=subprocess.DEVNULL, env=env,
+                                         start_new_session=True)
+                running[task.name] = (task, child, log, time.monotonic())
+            for name, (task, child, log, started) in list(running.items()):
+                if child.poll() is None:
+                    continue
+                log.close()
+                del running[name]
+                wall = time.monotonic() - started
+                outcomes[name] = Outcome(name, child.returncode, wall)
+                if child.returncode == 0:
+                    done_runs += 1
+                    done_iterations += task.iterations
+                    progress.message(f'done   {name} in {format_duration(wall)}')
+                else:
+                    failed += 1
+                    progress.message(f'FAILED {name} (exit {child.returncode}); '
+                                     f'log: {task.log_path}')
+            live = sum(iterations_done(t.run_dir, t.iterations) for t, *_ in running.values())
+            progress.update(done_runs, failed, done_iterations + live)
+            if running:
+                time.sleep(POLL_S)
+    except _Stop as stop:
+        progress.message(f'{stop}: stopping {len(running)} run(s); they checkpoint and '
+                         'resume on the next call')
+        _stop_all([child for _, child, _, _ in running.values()])
+        raise KeyboardInterrupt from None
+    finally:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+        for _, child, log, _ in running.values():
+            log.close()
+    progress.close(done_runs, failed, done_iterations)
+    return outcomes
+
+
+def _stop_all(children):
+    for child in children:
+        if child.poll() is None:
+            child.terminate()
+    deadline = time.monotonic() + STOP_GRACE_S
+    for child in children:
+        try:
+            child.wait(timeout=max(0.0, deadline - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            os.killpg(child.pid, signal.SIGKILL)
+            child.wait()

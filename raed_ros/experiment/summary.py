@@ -1,0 +1,91 @@
+"""
+summary.csv: one row per finished run of a sweep, read from the runs' summary.json.
+
+The rows are rebuilt from the run directories every time, so the table always
+says what is on disk: a run that was resumed, repeated or added later appears
+once, with the numbers its own summary.json holds.
+"""
+
+import csv
+import pathlib
+import re
+
+from raed_ros.experiment import runs
+
+# The metrics of Section 4.3 as the runner names them (docs/DESIGN.md, "Runs"): measured
+# on the distraction-free re-evaluation of the collection, and as the episodes happened.
+METRICS = ('diversity', 'no_move', 'no_move_both')
+METRIC_COLUMNS = METRICS + tuple(m + '_as_happened' for m in METRICS)
+COLUMNS = (('scenario', 'method', 'level', 'rep', 'seed') + METRIC_COLUMNS
+           + ('collection_size', 'iterations', 'wall_s', 'run'))
+_RUN_NAME = re.compile(r'^(?P<method>[a-z-]+)_p(?P<level>\d\.\d{3})_rep(?P<rep>\d+)$')
+
+
+def runs_dir(out_dir):
+    """Return the folder holding one directory per run."""
+    return pathlib.Path(out_dir) / 'runs'
+
+
+def _metric(summary, key):
+    value = summary.get(key, (summary.get('metrics') or {}).get(key))
+    return '' if value is None else float(value)
+
+
+def row_from_summary(name, summary):
+    """Return the summary.csv row of run ``name`` from its summary.json dict."""
+    match = _RUN_NAME.match(name)
+    if match is None:
+        raise ValueError(f'{name}: not a sweep run name (method_pLEVEL_repN)')
+    row = {'scenario': summary['scenario'], 'method': summary['method'],
+           'level': float(summary['stochasticity']), 'rep': int(match['rep']),
+           'seed': int(summary['seed'])}
+    if row['method'] != match['method'] or abs(row['level'] - float(match['level'])) > 1e-9:
+        raise ValueError(f'{name}: its summary.json says {row["method"]} at p={row["level"]}')
+    row.update({key: _metric(summary, key) for key in METRIC_COLUMNS})
+    row.update(collection_size=int(summary['collection_size']),
+               iterations=int(summary['iterations']), wall_s=float(summary['wall_s']),
+               run=name)
+    return row
+
+
+def collect_rows(out_dir):
+    """Return the rows of every finished run under ``out_dir/runs``, sorted."""
+    rows = []
+    folder = runs_dir(out_dir)
+    for run_dir in sorted(folder.iterdir()) if folder.is_dir() else ():
+        summary = runs.read_summary(run_dir)
+        if summary is not None and _RUN_NAME.match(run_dir.name):
+            rows.append(row_from_summary(run_dir.name, summary))
+    rows.sort(key=lambda r: (r['scenario'], r['method'], r['level'], r['rep']))
+    return rows
+
+
+def write_csv(rows, path):
+    """Write ``rows`` to ``path`` with the COLUMNS header (atomically)."""
+    path = pathlib.Path(path)
+    temporary = path.with_suffix('.tmp')
+    with open(temporary, 'w', newline='') as handle:
+        writer = csv.DictWriter(handle, fieldnames=COLUMNS)
+        writer.writeheader()
+        writer.writerows(rows)
+    temporary.replace(path)
+    return path
+
+
+def read_csv(path):
+    """Read summary.csv back, numbers as numbers, blanks as None."""
+    numeric = set(METRIC_COLUMNS) | {'level', 'wall_s'}
+    integers = {'rep', 'seed', 'collection_size', 'iterations'}
+    rows = []
+    with open(path, newline='') as handle:
+        for raw in csv.DictReader(handle):
+            row = {}
+            for key, value in raw.items():
+                if key in numeric:
+                    row[key] = float(value) if value != '' else None
+                elif key in integers:
+                    row[key] = int(value)
+                else:
+                    row[key] = value
+            rows.append(row)
+    return rows

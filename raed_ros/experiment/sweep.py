@@ -1,0 +1,222 @@
+"""
+``raed experiment``: the stochasticity sweep of Sec. 4.4, its summary, figures and report.
+
+Runs AURORA for every (method, environment stochasticity, repetition) of one
+scenario, a few runs at a time, then writes ``OUT/summary.csv``, the figures
+under ``OUT/figures/`` and ``OUT/report.md``. Calling it again with the same
+arguments skips finished runs and resumes unfinished ones from their
+checkpoint, so a sweep of hours can be stopped (Ctrl-C, SIGTERM) and continued.
+``--report OUT`` only rebuilds the summary, figures and report of a sweep.
+"""
+
+import datetime
+import json
+import os
+import pathlib
+import shlex
+import shutil
+import sys
+import time
+
+from raed_ros import paper
+from raed_ros.experiment import figures, plan, report, runs, scheduler, summary
+
+# The methods each scenario was evaluated with in the paper (Sec. 4.4: RAED-KLPENALTY
+# is omitted from the air-hockey task); any of paper.METHODS may be given in either.
+PAPER_METHODS = {'object_arrangement': ('ae', 'raed', 'raed-lin', 'raed-kl'),
+                 'air_hockey': ('ae', 'raed', 'raed-lin')}
+
+
+def add_arguments(parser):
+    """Register the sweep's options on ``parser``."""
+    parser.add_argument('--scenario', choices=paper.SCENARIOS, help='the task (required to run)')
+    parser.add_argument('--preset', choices=runs.PRESETS, default='cpu',
+                        help='config/{preset}_{scenario}.yaml (default: cpu)')
+    parser.add_argument('--config', help='a run config file to use instead of the preset')
+    parser.add_argument('--methods', help='comma list of ' + ', '.join(paper.METHODS)
+                        + ' (default: those of the paper for the scenario)')
+    parser.add_argument('--stochasticity', default=','.join(f'{p:g}' for p in plan.DEFAULT_LEVELS),
+                        help='comma list of levels in [0, 1] (default: %(default)s)')
+    parser.add_argument('--reps', type=int, default=plan.DEFAULT_REPS,
+                        help='repetitions per (method, level) (default: %(default)s)')
+    parser.add_argument('--base-seed', type=int, default=0,
+                        help='added to every run seed (default: %(default)s)')
+    parser.add_argument('--out', help='sweep directory (required to run)')
+    parser.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
+                        help='runs at a time (default: cores = %(default)s)')
+    parser.add_argument('--threads', type=int,
+                        help='torch threads per run (default: cores // jobs, at least 1)')
+    parser.add_argument('--via', choices=('inprocess', 'graph'), default='inprocess',
+                        help='run in-process (default) or through the ROS graph (raed cell)')
+    parser.add_argument('--iterations', type=int, help='override aurora.iterations')
+    parser.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                        help='override a run parameter, e.g. aurora.target_size=500 '
+                        '(repeatable)')
+    parser.add_argument('--dry-run', action='store_true',
+                        help='print the plan (runs, seeds, what would be skipped) and exit')
+    parser.add_argument('--report', metavar='OUT',
+                        help='only rebuild summary.csv, figures and report.md of sweep OUT')
+    parser.add_argument('--results', metavar='PAGE',
+                        help='with --report: splice the report into PAGE (e.g. docs/RESULTS.md)')
+    parser.add_argument('--figures-to', metavar='FOLDER',
+                        help='with --report: copy the figures there and link them from PAGE')
+
+
+def main(args):
+    """Run the sweep (or only its report); return 0 when every run succeeded."""
+    try:
+        if args.report:
+            return write_report(pathlib.Path(args.report), args.results, args.figures_to)
+        return run_sweep(args)
+    except ValueError as error:
+        print(f'raed experiment: error: {error}', file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        return 130
+
+
+def _overrides(args):
+    overrides = runs.parse_overrides(args.set)
+    if args.iterations is not None:
+        if args.iterations < 1:
+            raise ValueError(f'--iterations: must be at least 1, got {args.iterations}')
+        overrides['aurora.iterations'] = args.iterations
+    reserved = sorted(set(overrides) & {'scenario', 'method', 'stochasticity', 'seed'})
+    if reserved:
+        raise ValueError(f'--set: {", ".join(reserved)} are set by the sweep itself')
+    return overrides
+
+
+def build_tasks(args):
+    """Return (jobs, tasks to run, skipped count, skipped iterations) for the arguments."""
+    if not args.scenario or not args.out:
+        raise ValueError('--scenario and --out are required (or --report OUT)')
+    methods = plan.parse_methods(args.methods or ','.join(PAPER_METHODS[args.scenario]))
+    levels = plan.parse_levels(args.stochasticity)
+    jobs = plan.make_plan(args.scenario, methods, levels, args.reps, args.base_seed)
+    if args.jobs < 1:
+        raise ValueError(f'--jobs: must be at least 1, got {args.jobs}')
+    threads = args.threads or max(1, (os.cpu_count() or 1) // args.jobs)
+    if threads < 1:
+        raise ValueError(f'--threads: must be at least 1, got {threads}')
+    overrides = _overrides(args)
+    preset = pathlib.Path(args.config) if args.config else runs.preset_path(args.scenario,
+                                                                            args.preset)
+    out = pathlib.Path(args.out)
+    # Resolve every config before starting anything: a bad --set fails now, not at run 37.
+    configs = [runs.job_config(job, preset, overrides) for job in jobs]
+    tasks, skipped, skipped_iterations = [], 0, 0
+    for job, config in zip(jobs, configs):
+        config_path = runs.write_config(config, out / 'configs' / f'{job.name}.yaml')
+        run_dir = summary.runs_dir(out) / job.name
+        iterations = int(config.aurora.resolved_iterations(config.scenario))
+        if runs.read_summary(run_dir) is not None:
+            skipped += 1
+            skipped_iterations += iterations
+            continue
+        resume = runs.has_checkpoint(run_dir)
+        tasks.append(scheduler.Task(
+            name=job.name, command=_command(args.via, config_path, run_dir, threads, resume),
+            run_dir=run_dir, log_path=out / 'logs' / f'{job.name}.log', iterations=iterations,
+            env=_thread_env(threads)))
+    return jobs, tasks, skipped, skipped_iterations
+
+
+def _thread_env(threads):
+    # Also caps the ROS nodes' torch and any BLAS the simulator workers load.
+    return {name: str(threads) for name in ('OMP_NUM_THREADS', 'MKL_NUM_THREADS',
+                                            'OPENBLAS_NUM_THREADS')}
+
+
+def _command(via, config_path, run_dir, threads, resume):
+    if via == 'graph':
+        command = [sys.executable, '-m', 'raed_ros.cli', 'cell', '--config', str(config_path),
+                   '--out', str(run_dir)]
+        return command + (['--resume'] if resume else [])
+    command = [sys.executable, '-m', 'raed_ros.experiment.worker', str(config_path),
+               str(run_dir), '--threads', str(threads)]
+    return command + (['--resume'] if resume else [])
+
+
+def run_sweep(args):
+    """Plan, run what is not finished, then write summary, figures and report."""
+    jobs, tasks, skipped, skipped_iterations = build_tasks(args)
+    out = pathlib.Path(args.out)
+    if args.dry_run:
+        for job in jobs:
+            state = 'to run' if any(t.name == job.name for t in tasks) else 'finished'
+            resume = any(t.name == job.name and '--resume' in t.command for t in tasks)
+            print(f'{job.name}\tseed {job.seed}\t{"resume" if resume else state}')
+        return 0
+    print(f'raed experiment: {len(jobs)} runs ({skipped} finished, '
+          f'{sum("--resume" in t.command for t in tasks)} to resume), {args.jobs} at a time, '
+          f'out {out}', file=sys.stderr)
+    started = time.monotonic()
+    session = {'argv': ['raed', 'experiment'] + sys.argv[2:] if _called_as_cli() else None,
+               'started': datetime.datetime.now(datetime.timezone.utc).isoformat(),
+               'jobs': args.jobs, 'via': args.via, 'runs_started': len(tasks)}
+    outcomes = {}
+    try:
+        outcomes = scheduler.run_tasks(tasks, args.jobs, done_runs=skipped,
+                                       done_iterations=skipped_iterations,
+                                       total_runs=len(jobs))
+    finally:
+        session['wall_s'] = time.monotonic() - started
+        _record_session(out, session)
+    failed = [name for name, o in outcomes.items() if o.returncode != 0]
+    write_report(out)
+    if failed:
+        print(f'raed experiment: {len(failed)} run(s) failed: {", ".join(failed)} '
+              f'(logs in {out / "logs"}); call again to retry them', file=sys.stderr)
+        return 1
+    return 0
+
+
+def _called_as_cli():
+    return len(sys.argv) > 1 and sys.argv[1] == 'experiment'
+
+
+def _record_session(out, session):
+    path = out / 'sweep.json'
+    record = json.loads(path.read_text()) if path.is_file() else {'sessions': []}
+    record['sessions'].append(session)
+    out.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(record, indent=2) + '\n')
+
+
+def write_report(out, results_page=None, figures_to=None):
+    """Rebuild ``out``'s summary.csv, figures and report.md; optionally splice into a page."""
+    rows = summary.collect_rows(out)
+    summary.write_csv(rows, out / 'summary.csv')
+    if not rows:
+        print(f'raed experiment: no finished run under {summary.runs_dir(out)}', file=sys.stderr)
+        return 1
+    scenarios = {r['scenario'] for r in rows}
+    if len(scenarios) > 1:
+        raise ValueError(f'{out}: runs of several scenarios ({", ".join(sorted(scenarios))}); '
+                         'one sweep directory holds one scenario')
+    paths = figures.all_figures(rows, summary.runs_dir(out), out / 'figures')
+    record_path = out / 'sweep.json'
+    sessions = json.loads(record_path.read_text())['sessions'] if record_path.is_file() else []
+    argv = next((s['argv'] for s in reversed(sessions) if s.get('argv')), None)
+    jobs = sessions[-1]['jobs'] if sessions else 1
+    wall = sum(s.get('wall_s', 0.0) for s in sessions) if sessions else None
+    links = [(p.stem, f'figures/{p.name}') for p in paths]
+    text = report.markdown(rows, links, shlex.join(argv) if argv else None, wall, jobs)
+    (out / 'report.md').write_text(text)
+    print(f'raed experiment: {len(rows)} runs -> {out / "summary.csv"}, {out / "report.md"}, '
+          f'{len(paths)} figures in {out / "figures"}', file=sys.stderr)
+    if results_page:
+        page = pathlib.Path(results_page)
+        if figures_to:
+            folder = pathlib.Path(figures_to)
+            folder.mkdir(parents=True, exist_ok=True)
+            for path in paths:
+                shutil.copyfile(path, folder / path.name)
+            base = os.path.relpath(folder, page.parent)
+            links = [(p.stem, f'{base}/{p.name}') for p in paths]
+            text = report.markdown(rows, links, shlex.join(argv) if argv else None, wall, jobs)
+        old = page.read_text() if page.is_file() else ''
+        page.write_text(report.splice(old, rows[0]['scenario'], text))
+        print(f'raed experiment: report spliced into {page}', file=sys.stderr)
+    return 0

@@ -1,0 +1,76 @@
+"""The sweep plan: distinct, stable seeds and clear errors for bad input."""
+
+import argparse
+
+import pytest
+
+from raed_ros import paper
+from raed_ros.experiment import plan, sweep
+
+
+def test_every_run_of_the_full_sweeps_has_its_own_seed_and_name():
+    jobs = []
+    for scenario in paper.SCENARIOS:
+        jobs += plan.make_plan(scenario, paper.METHODS, plan.DEFAULT_LEVELS, plan.DEFAULT_REPS)
+    per_scenario = len(paper.METHODS) * len(plan.DEFAULT_LEVELS) * plan.DEFAULT_REPS
+    assert len(jobs) == 2 * per_scenario
+    first = jobs[:per_scenario]
+    assert len({j.seed for j in first}) == per_scenario
+    assert len({j.name for j in first}) == per_scenario
+
+
+def test_seed_does_not_depend_on_the_rest_of_the_sweep():
+    small = plan.make_plan('air_hockey', ('raed',), (1.0,), 2, base_seed=7)
+    large = plan.make_plan('air_hockey', ('ae', 'raed', 'raed-lin'), plan.DEFAULT_LEVELS, 5,
+                           base_seed=7)
+    by_name = {j.name: j.seed for j in large}
+    assert all(by_name[j.name] == j.seed for j in small)
+    assert small[0].seed == plan.seed_for('raed', 1.0, 0, base_seed=7)
+    assert plan.seed_for('raed', 1.0, 0, base_seed=8) == small[0].seed + 1
+
+
+def test_plan_is_repetition_major():
+    jobs = plan.make_plan('object_arrangement', ('ae', 'raed'), (0.0, 1.0), 2)
+    assert [j.rep for j in jobs] == [0, 0, 0, 0, 1, 1, 1, 1]
+    assert {(j.method, j.level) for j in jobs[:4]} == {('ae', 0.0), ('ae', 1.0), ('raed', 0.0),
+                                                      ('raed', 1.0)}
+
+
+def test_levels_are_parsed_sorted_and_checked():
+    assert plan.parse_levels('1, 0,0.25') == (0.0, 0.25, 1.0)
+    for bad, message in (('0,1.5', 'outside'), ('-0.1', 'outside'), ('0,x', 'not a number'),
+                         ('0.5,0.5', 'repeat'), ('', 'at least one')):
+        with pytest.raises(ValueError, match=message):
+            plan.parse_levels(bad)
+
+
+def test_methods_are_checked():
+    assert plan.parse_methods('ae,raed-kl') == ('ae', 'raed-kl')
+    with pytest.raises(ValueError, match='unknown vae'):
+        plan.parse_methods('ae,vae')
+    with pytest.raises(ValueError, match='twice'):
+        plan.parse_methods('ae,ae')
+    with pytest.raises(ValueError, match='reps'):
+        plan.make_plan('air_hockey', ('ae',), (0.0,), 0)
+    with pytest.raises(ValueError, match='scenario'):
+        plan.make_plan('pong', ('ae',), (0.0,), 1)
+
+
+def _parse(argv):
+    parser = argparse.ArgumentParser()
+    sweep.add_arguments(parser)
+    return parser.parse_args(argv)
+
+
+@pytest.mark.parametrize('argv, message', [
+    (['--methods', 'ae,dqn'], 'unknown dqn'),
+    (['--stochasticity', '0,2'], 'outside'),
+    (['--jobs', '0'], 'jobs'),
+    (['--set', 'seed=3'], 'set by the sweep'),
+    (['--set', 'aurora.iterations'], 'key=value'),
+])
+def test_cli_rejects_bad_input_with_a_clear_error(tmp_path, capsys, argv, message):
+    args = _parse(['--scenario', 'air_hockey', '--out', str(tmp_path / 'sweep')] + argv)
+    assert sweep.main(args) == 2
+    assert message in capsys.readouterr().err
+    assert not (tmp_path / 'sweep' / 'runs').exists()

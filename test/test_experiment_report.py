@@ -1,0 +1,99 @@
+"""Summary rows, statistics, report splicing and the progress bar, on hand-made runs."""
+
+import io
+import json
+
+import numpy as np
+import pytest
+
+from raed_ros.experiment import figures, progress, report, summary
+
+
+def _write_run(out, name, method, level, seed, diversity, no_move, wall_s=10.0):
+    run_dir = summary.runs_dir(out) / name
+    run_dir.mkdir(parents=True)
+    record = {'scenario': 'object_arrangement', 'method': method, 'stochasticity': level,
+              'seed': seed, 'iterations': 20, 'collection_size': 100, 'wall_s': wall_s,
+              'diversity': diversity, 'no_move': no_move, 'no_move_both': no_move * 2,
+              'diversity_as_happened': diversity / 2, 'no_move_as_happened': no_move,
+              'no_move_both_as_happened': no_move}
+    (run_dir / 'summary.json').write_text(json.dumps(record))
+    return run_dir
+
+
+def test_rows_come_from_finished_runs_only_and_survive_csv(tmp_path):
+    _write_run(tmp_path, 'raed_p1.000_rep0', 'raed', 1.0, 11, 0.5, 0.02)
+    _write_run(tmp_path, 'ae_p1.000_rep1', 'ae', 1.0, 12, 0.3, 0.01)
+    (summary.runs_dir(tmp_path) / 'ae_p1.000_rep0').mkdir()  # still running: no summary.json
+    rows = summary.collect_rows(tmp_path)
+    assert [(r['method'], r['rep']) for r in rows] == [('ae', 1), ('raed', 0)]
+    path = summary.write_csv(rows, tmp_path / 'summary.csv')
+    back = summary.read_csv(path)
+    assert back == rows
+    assert list(back[0]) == list(summary.COLUMNS)
+
+
+def test_a_run_whose_summary_disagrees_with_its_name_is_an_error(tmp_path):
+    _write_run(tmp_path, 'raed_p0.500_rep0', 'ae', 0.5, 1, 0.5, 0.0)
+    with pytest.raises(ValueError, match='says ae'):
+        summary.collect_rows(tmp_path)
+
+
+def _rows(values_by_method):
+    rows = []
+    for method, values in values_by_method.items():
+        for level in (0.0, 1.0):
+            for rep, value in enumerate(values):
+                rows.append({'scenario': 'object_arrangement', 'method': method, 'level': level,
+                             'rep': rep, 'seed': rep, 'diversity': value * (1 + level),
+                             'no_move': value / 100, 'no_move_both': None,
+                             'diversity_as_happened': value, 'no_move_as_happened': None,
+                             'no_move_both_as_happened': None, 'collection_size': 100,
+                             'iterations': 10, 'wall_s': 60.0 + rep, 'run': f'{method}{rep}'})
+    return rows
+
+
+def test_quartiles_and_tables_match_numpy():
+    values = [0.1, 0.4, 0.2, 0.9, 0.3]
+    rows = _rows({'ae': values, 'raed': [0.5, 0.6, 0.7]})
+    levels, q1, median, q3 = figures.quartiles(rows, 'ae', 'diversity')
+    assert list(levels) == [0.0, 1.0]
+    expected = np.percentile(np.array(values) * 2, [25, 50, 75])
+    assert np.allclose([q1[1], median[1], q3[1]], expected)
+    table = report.paper_table(rows)
+    assert f'| diversity | AE | 1 | {expected[1]:.3f} [{expected[0]:.3f}, {expected[2]:.3f}] | 5 |' \
+        in table
+    assert '| 0.31 |' in table and '| 0.55 |' in table  # Sec. 4.4 next to the measurement
+    # no-move at p=0 in percentage points: median of values (in %) for RAED = 0.6 pp
+    assert '| no-move, any object (pp) | RAED | 0 | 0.60 [0.55, 0.65] | 3 | 2.53 |' in table
+    assert figures.typical_run(rows, 'ae', 1.0)['rep'] == 4  # median of 5 = 0.3 at rep 4
+
+
+def test_estimate_scales_measured_time_per_iteration():
+    rows = _rows({'ae': [0.1, 0.2]})  # 60 s and 61 s for 10 iterations
+    table = report.estimate_table(rows, jobs=2, iterations=100)
+    # 6.05 s / iteration x 100 iterations = 605 s per run; x 25 runs / 2 jobs = 7562 s
+    assert '| AE | 4 | 10m05s | 100 | 2h06m |' in table
+
+
+def test_splice_replaces_only_its_block():
+    page = 'intro\n\n<!-- begin generated: a -->\nold\n<!-- end generated: a -->\n\noutro\n'
+    page = report.splice(page, 'a', 'new table')
+    assert 'old' not in page and 'new table' in page and page.startswith('intro')
+    assert page.rstrip().endswith('outro')
+    page = report.splice(page, 'b', 'second')
+    assert report.splice(page, 'b', 'second') == page
+    assert page.index('new table') < page.index('second')
+
+
+def test_progress_bar_reports_eta_from_this_sessions_rate():
+    now = [0.0]
+    stream = io.StringIO()
+    bar = progress.ProgressBar(4, 400, stream=stream, clock=lambda: now[0])
+    assert bar.line(1, 0, 100).endswith('ETA ?')  # 100 iterations were done before
+    now[0] = 60.0
+    line = bar.line(2, 1, 200)  # 100 new iterations in 60 s, 200 left -> 2 minutes
+    assert 'runs 2/4 (1 failed)' in line and 'iterations 200/400' in line
+    assert line.endswith('1m00s ETA 2m00s')
+    bar.update(2, 1, 200)
+    assert stream.getvalue().count('\n') == 1
