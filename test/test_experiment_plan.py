@@ -32,8 +32,8 @@ def test_seed_does_not_depend_on_the_rest_of_the_sweep():
 def test_plan_is_repetition_major():
     jobs = plan.make_plan('object_arrangement', ('ae', 'raed'), (0.0, 1.0), 2)
     assert [j.rep for j in jobs] == [0, 0, 0, 0, 1, 1, 1, 1]
-    assert {(j.method, j.level) for j in jobs[:4]} == {('ae', 0.0), ('ae', 1.0), ('raed', 0.0),
-                                                      ('raed', 1.0)}
+    cells = {('ae', 0.0), ('ae', 1.0), ('raed', 0.0), ('raed', 1.0)}
+    assert {(j.method, j.level) for j in jobs[:4]} == cells
 
 
 def test_levels_are_parsed_sorted_and_checked():

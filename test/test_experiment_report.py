@@ -61,8 +61,8 @@ def test_quartiles_and_tables_match_numpy():
     expected = np.percentile(np.array(values) * 2, [25, 50, 75])
     assert np.allclose([q1[1], median[1], q3[1]], expected)
     table = report.paper_table(rows)
-    assert f'| diversity | AE | 1 | {expected[1]:.3f} [{expected[0]:.3f}, {expected[2]:.3f}] | 5 |' \
-        in table
+    cell = f'{expected[1]:.3f} [{expected[0]:.3f}, {expected[2]:.3f}]'
+    assert f'| diversity | AE | 1 | {cell} | 5 |' in table
     assert '| 0.31 |' in table and '| 0.55 |' in table  # Sec. 4.4 next to the measurement
     # no-move at p=0 in percentage points: median of values (in %) for RAED = 0.6 pp
     assert '| no-move, any object (pp) | RAED | 0 | 0.60 [0.55, 0.65] | 3 | 2.53 |' in table
