@@ -1,0 +1,72 @@
+"""
+Checkpoint files: one torch file, written atomically, loadable weights-only.
+
+A checkpoint holds the whole search state (collection, L, RNG states, model and
+optimiser, iteration) plus the recorder's state. numpy arrays are stored as
+tensors inside a marker dict, so ``torch.load(weights_only=True)`` can read the
+file without unpickling arbitrary objects. The file is written to a temporary
+name in the same folder, flushed to disk and renamed over the old one, so a run
+killed at any instant leaves either the previous or the new checkpoint.
+"""
+
+import os
+import pathlib
+import tempfile
+
+import numpy as np
+import torch
+
+ARRAY_MARKER = '__ndarray__'
+
+
+def _pack(value):
+    if isinstance(value, np.ndarray):
+        return {ARRAY_MARKER: torch.from_numpy(np.ascontiguousarray(value))}
+    if isinstance(value, dict):
+        return {key: _pack(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_pack(item) for item in value)
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
+
+
+def _unpack(value):
+    if isinstance(value, dict):
+        if set(value) == {ARRAY_MARKER}:
+            return value[ARRAY_MARKER].numpy()
+        return {key: _unpack(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_unpack(item) for item in value)
+    return value
+
+
+def atomic_write(path, write):
+    """Call ``write(file_object)`` on a temporary file, then rename it onto ``path``."""
+    path = pathlib.Path(path)
+    handle, temporary = tempfile.mkstemp(prefix=path.name + '.', suffix='.tmp', dir=path.parent)
+    try:
+        with os.fdopen(handle, 'wb') as stream:
+            write(stream)
+            stream.flush()
+            os.fsync(stream.fileno())
+        os.replace(temporary, path)
+    except BaseException:
+        if os.path.exists(temporary):
+            os.unlink(temporary)
+        raise
+
+
+def save(path, payload):
+    """Write ``payload`` (dicts, lists, numbers, strings, numpy arrays, tensors) to ``path``."""
+    packed = _pack(payload)
+    atomic_write(path, lambda stream: torch.save(packed, stream))
+
+
+def load(path):
+    """Read a checkpoint written by :func:`save` (weights-only unpickling)."""
+    try:
+        packed = torch.load(path, map_location='cpu', weights_only=True)
+    except (RuntimeError, EOFError, OSError) as error:
+        raise ValueError(f'checkpoint {path}: cannot be read: {error}') from error
+    return _unpack(packed)

@@ -1,0 +1,304 @@
+"""
+AURORA (Algorithm 1) as an ask / tell loop that does not know how episodes run.
+
+``ask()`` returns the next batch of controllers with unique episode ids;
+``tell()`` takes the observations (and ground truth) of those episodes, gives
+them BDs with the representation, adds them to the collection, trains on
+schedule (Algorithm 1 lines 9-14) and steers the threshold L. The in-process
+runner and the ROS ``aurora_node`` both drive this class, so for one seed they
+build the same collection.
+
+Before the first training (iteration 10) the BDs come from the untrained
+network, seeded by the run seed: the paper's Algorithm 1 calls generate_BD on
+the initial controllers before any training, so it does the same.
+"""
+
+import dataclasses
+import time
+from typing import Optional
+
+import numpy as np
+
+from raed_ros import paper
+from raed_ros.aurora import ground_truth as gt
+from raed_ros.aurora import threshold as l_control
+from raed_ros.aurora import variation
+from raed_ros.aurora.collection import Collection
+from raed_ros.aurora.config import AuroraConfig
+
+CONTROLLER_DIMS = {'object_arrangement': paper.CONTROLLER_DIM_OBJECT_ARRANGEMENT,
+                   'air_hockey': paper.CONTROLLER_DIM_AIR_HOCKEY}
+STATE_FORMAT = 'raed_ros.aurora/1'
+# Variation draws come from their own stream of the run seed, so they never
+# share numbers with the distraction draws (seeded from (seed, episode id)).
+VARIATION_STREAM = 0xA0404A
+
+
+@dataclasses.dataclass
+class Batch:
+    """Controllers to evaluate: ``controllers[i]`` is episode ``episode_ids[i]``."""
+
+    iteration: int
+    episode_ids: np.ndarray
+    controllers: np.ndarray
+
+
+@dataclasses.dataclass
+class TellReport:
+    """What ``tell`` did with a batch of results."""
+
+    iteration: int
+    received: int
+    added: int
+    rejected: list            # [(episode_id, reason)] for every result not used
+    missing: list             # episode ids asked for but never told
+    trained: bool
+    training: object          # the representation's fit report, or None
+    rebuild_kept: Optional[int]
+    collection_size: int
+    threshold: float
+    network_s: float          # training + encoding
+    search_s: float           # validation, adding, rebuild, L control
+
+    @property
+    def clean(self):
+        """Return True when every asked episode came back valid."""
+        return not self.rejected and not self.missing
+
+
+def is_training_iteration(iteration, config):
+    """Return True on the iterations that train: first, then every ``frequency``."""
+    first = config.first_training_iteration
+    return iteration >= first and (iteration - first) % config.training_frequency == 0
+
+
+class Aurora:
+    """One AURORA search: the collection, L, the variation RNG and the representation."""
+
+    def __init__(self, scenario, method, seed=0, config=None, training=None,
+                 representation=None):
+        """
+        Set up an empty search.
+
+        ``representation`` is any object with the models API (fit, encode,
+        state_dict, load_state_dict); by default the paper's network for
+        ``method`` and ``scenario``, seeded with ``seed``.
+        """
+        if scenario not in CONTROLLER_DIMS:
+            raise ValueError(f'scenario: unknown {scenario!r}; expected one of {paper.SCENARIOS}')
+        if method not in paper.METHODS:
+            raise ValueError(f'method: unknown {method!r}; expected one of {paper.METHODS}')
+        self.scenario = scenario
+        self.method = method
+        self.seed = int(seed)
+        self.config = config or AuroraConfig()
+        if representation is None:
+            from raed_ros.models import make_representation, TrainingConfig
+            training = training or TrainingConfig()
+            representation = make_representation(method, scenario=scenario,
+                                                 config=training, seed=self.seed)
+        self.training = training
+        self.representation = representation
+        self.controller_dim = CONTROLLER_DIMS[scenario]
+        self.rng = np.random.default_rng(np.random.SeedSequence([self.seed, VARIATION_STREAM]))
+        self.collection = Collection()
+        self.threshold = None
+        self.iteration = 0
+        self.last_training = None
+        self._next_episode_id = 0
+        self._pending = None
+        self._trajectory_length = None
+
+    @property
+    def iterations(self):
+        """Return the iteration budget of this search (Table 1 unless configured)."""
+        return self.config.resolved_iterations(self.scenario)
+
+    @property
+    def done(self):
+        """Return True once the budget of iterations has been completed."""
+        return self.iteration >= self.iterations
+
+    @property
+    def pending(self):
+        """Return the batch asked for and not yet told, or None."""
+        return self._pending
+
+    def ask(self):
+        """
+        Return the next batch; the same one again while it has not been told.
+
+        The first batch (and any batch while the collection is empty) samples
+        random controllers; later ones breed from the collection.
+        """
+        if self._pending is not None:
+            return self._pending
+        count = self.config.batch_size
+        if len(self.collection) == 0:
+            controllers = variation.random_controllers(count, self.controller_dim, self.rng)
+        else:
+            controllers = variation.offspring(self.collection['controllers'], count, self.rng,
+                                              self.config)
+        ids = np.arange(self._next_episode_id, self._next_episode_id + count, dtype=np.int64)
+        self._next_episode_id += count
+        self._pending = Batch(self.iteration + 1, ids, controllers)
+        return self._pending
+
+    def tell(self, episode_ids, observations, ground_truths):
+        """
+        Complete the pending iteration with its results; return a :class:`TellReport`.
+
+        Results are matched to the batch by episode id (arrival order does not
+        matter). Invalid ones (unknown or duplicate id, wrong shape, NaN, no
+        ground truth) are rejected with a reason; the others are used. Nothing
+        already in the collection is touched until every result is checked.
+        """
+        if self._pending is None:
+            raise RuntimeError('tell: no batch outstanding; call ask() first')
+        if not len(episode_ids) == len(observations) == len(ground_truths):
+            raise ValueError(f'tell: {len(episode_ids)} episode ids, {len(observations)} '
+                             f'observations and {len(ground_truths)} ground truths')
+        start = time.perf_counter()
+        batch = self._pending
+        positions, observations, ground_truths, rejected = self._validate(
+            batch, episode_ids, observations, ground_truths)
+        answered = {int(i) for i, _ in rejected if isinstance(i, (int, np.integer))}
+        order = np.argsort(positions, kind='stable')
+        positions = np.asarray(positions, dtype=np.int64)[order]
+        observations = [observations[i] for i in order]
+        ground_truths = [ground_truths[i] for i in order]
+        told = set(positions.tolist())
+        missing = [int(i) for n, i in enumerate(batch.episode_ids)
+                   if n not in told and int(i) not in answered]
+        network_s = 0.0
+        added = 0
+        if len(positions):
+            controllers = batch.controllers[positions]
+            images = np.stack(observations).astype(np.float32)
+            tick = time.perf_counter()
+            bds = np.asarray(self.representation.encode(controllers.astype(np.float32), images),
+                             dtype=np.float64)
+            network_s += time.perf_counter() - tick
+            finite = np.isfinite(bds).all(axis=1)
+            for n in np.flatnonzero(~finite):
+                rejected.append((int(batch.episode_ids[positions[n]]), 'BD not finite'))
+            members = {'controllers': controllers, 'observations': images, 'bds': bds,
+                       'episode_ids': batch.episode_ids[positions]}
+            members.update(gt.stack(self.scenario, ground_truths))
+            members = {name: value[finite] for name, value in members.items()}
+            if self.threshold is None and len(members['bds']):
+                # Algorithm 1 line 3: L from the BDs of the initial controllers.
+                self.threshold = l_control.initial_threshold(
+                    members['bds'], self.config.target_size, self.config.l_init_factor)
+            if len(members['bds']):
+                added = int(self.collection.add(self.threshold, members).sum())
+        trained, training, kept = False, None, None
+        if is_training_iteration(batch.iteration, self.config) and len(self.collection):
+            tick = time.perf_counter()
+            training = self.train()
+            network_s += time.perf_counter() - tick
+            trained, kept = True, len(self.collection)
+        if self.threshold is not None:
+            self.threshold = l_control.updated_threshold(
+                self.threshold, len(self.collection), self.config.target_size,
+                self.config.l_alpha)
+        self.iteration = batch.iteration
+        self._pending = None
+        total = time.perf_counter() - start
+        return TellReport(
+            iteration=batch.iteration, received=len(episode_ids), added=added,
+            rejected=rejected, missing=missing, trained=trained, training=training,
+            rebuild_kept=kept, collection_size=len(self.collection),
+            threshold=float('nan') if self.threshold is None else self.threshold,
+            network_s=network_s, search_s=total - network_s)
+
+    def train(self):
+        """
+        Train on the collection, re-encode every member and rebuild (Alg. 1, 10-13).
+
+        The rebuild re-adds at L (1 - eps), so a retrained space that is slightly
+        denser does not throw away much of the collection; L is then restored.
+        """
+        controllers = self.collection['controllers'].astype(np.float32)
+        observations = self.collection['observations']
+        report = self.representation.fit(controllers, observations)
+        bds = np.asarray(self.representation.encode(controllers, observations), dtype=np.float64)
+        bds = np.where(np.isfinite(bds), bds, 0.0)
+        self.collection.rebuild(bds, self.threshold * (1.0 - self.config.l_rebuild_eps))
+        self.last_training = report
+        return report
+
+    def _validate(self, batch, episode_ids, observations, ground_truths):
+        index = {int(i): n for n, i in enumerate(batch.episode_ids)}
+        seen = set()
+        positions, kept_obs, kept_gt, rejected = [], [], [], []
+        for episode_id, observation, truth in zip(episode_ids, observations, ground_truths):
+            try:
+                key = int(episode_id)
+            except (TypeError, ValueError):
+                rejected.append((episode_id, 'episode id: not an integer'))
+                continue
+            reason = None
+            if key not in index:
+                reason = f'episode id {key}: not in the batch of iteration {batch.iteration}'
+            elif key in seen:
+                reason = f'episode id {key}: duplicate result'
+            else:
+                reason = gt.observation_problem(observation) or gt.problem(
+                    self.scenario, truth, self._trajectory_length)
+            if reason is not None:
+                rejected.append((key, reason))
+                continue
+            seen.add(key)
+            if self.scenario == 'air_hockey' and self._trajectory_length is None:
+                self._trajectory_length = len(truth.trajectory)
+            positions.append(index[key])
+            kept_obs.append(np.asarray(observation, dtype=np.float32))
+            kept_gt.append(truth)
+        return positions, kept_obs, kept_gt, rejected
+
+    def state_dict(self):
+        """Return everything needed to continue this search exactly (numpy + builtins)."""
+        pending = None
+        if self._pending is not None:
+            pending = {'iteration': self._pending.iteration,
+                       'episode_ids': self._pending.episode_ids.copy(),
+                       'controllers': self._pending.controllers.copy()}
+        training = self.training
+        if dataclasses.is_dataclass(training):
+            training = dataclasses.asdict(training)
+        return {
+            'format': STATE_FORMAT, 'scenario': self.scenario, 'method': self.method,
+            'seed': self.seed, 'config': dataclasses.asdict(self.config),
+            'training': training, 'iteration': self.iteration,
+            'threshold': self.threshold, 'next_episode_id': self._next_episode_id,
+            'trajectory_length': self._trajectory_length,
+            'rng': self.rng.bit_generator.state, 'pending': pending,
+            'collection': self.collection.arrays(),
+            'representation': self.representation.state_dict(),
+        }
+
+    @classmethod
+    def from_state_dict(cls, state, representation=None):
+        """Rebuild a search from :meth:`state_dict` output; it continues identically."""
+        if state.get('format') != STATE_FORMAT:
+            raise ValueError(f'not an AURORA state (format {state.get("format")!r})')
+        training = state['training']
+        if representation is None and isinstance(training, dict):
+            from raed_ros.models import TrainingConfig
+            training = TrainingConfig(**training)
+        search = cls(state['scenario'], state['method'], state['seed'],
+                     AuroraConfig(**state['config']), training, representation)
+        search.representation.load_state_dict(state['representation'])
+        search.iteration = int(state['iteration'])
+        search.threshold = None if state['threshold'] is None else float(state['threshold'])
+        search._next_episode_id = int(state['next_episode_id'])
+        search._trajectory_length = state['trajectory_length']
+        search.rng.bit_generator.state = state['rng']
+        if state['pending'] is not None:
+            pending = state['pending']
+            search._pending = Batch(int(pending['iteration']),
+                                    np.asarray(pending['episode_ids'], dtype=np.int64),
+                                    np.asarray(pending['controllers'], dtype=np.float64))
+        search.collection = Collection.from_arrays(state['collection'])
+        return search

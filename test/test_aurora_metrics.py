@@ -1,0 +1,79 @@
+"""The Sec. 4.3 metrics on hand-made ground truth."""
+
+import math
+
+import numpy as np
+import pytest
+
+from raed_ros.aurora import ground_truth, metrics
+
+
+def test_arrangement_diversity_averages_object_variances():
+    # Object 1 sits at x in {0, 2} (var_x 1, var_y 0 -> 0.5); object 2 at y in {1, 5}
+    # (var_x 0, var_y 4 -> 2). Mean over objects: 1.25.
+    final = np.array([[[0.0, 3.0], [1.0, 1.0]],
+                      [[2.0, 3.0], [1.0, 5.0]]])
+    moved = np.array([[True, False], [False, False]])
+    values = metrics.compute('object_arrangement', final, moved)
+    assert values == {'diversity': 1.25, 'no_move': 0.5, 'no_move_both': 1.0}
+
+
+def test_air_hockey_diversity_averages_over_trajectory_elements():
+    # Three members, two elements. Element 0: x in {0, 0, 3} (var 2), y constant;
+    # element 1: x constant, y in {1, 2, 3} (var 2/3). Scores 1 and 1/3, mean 2/3.
+    trajectories = np.array([[[0.0, 1.0], [4.0, 1.0]],
+                             [[0.0, 1.0], [4.0, 2.0]],
+                             [[3.0, 1.0], [4.0, 3.0]]])
+    moved = np.array([[True], [False], [True]])
+    final = trajectories[:, -1:, :]
+    values = metrics.compute('air_hockey', final, moved, trajectories, suffix='_as_happened')
+    assert values['diversity_as_happened'] == pytest.approx(2 / 3)
+    assert values['no_move_as_happened'] == pytest.approx(1 / 3)
+    assert set(values) == {'diversity_as_happened', 'no_move_as_happened'}
+
+
+def test_empty_or_single_collections():
+    assert math.isnan(metrics.diversity(np.zeros((0, 2, 2))))
+    assert metrics.diversity(np.ones((1, 2, 2))) == 0.0
+    assert math.isnan(metrics.no_move_share(np.zeros((0, 1), dtype=bool)))
+    with pytest.raises(ValueError, match='trajectories'):
+        metrics.compute('air_hockey', np.zeros((1, 1, 2)), np.zeros((1, 1), bool))
+
+
+def test_metric_names_list_clean_then_as_happened():
+    assert metrics.metric_names('air_hockey') == (
+        'diversity', 'no_move', 'diversity_as_happened', 'no_move_as_happened')
+
+
+class _Truth:
+    """A ground-truth record with the cell's fields."""
+
+    def __init__(self, final_positions, moved, trajectory=None, distraction=None):
+        self.final_positions = final_positions
+        self.moved = moved
+        self.trajectory = trajectory
+        self.distraction = distraction
+
+
+def test_ground_truth_checks_and_stacking():
+    good = _Truth(np.zeros((1, 2)), np.array([True]), np.zeros((5, 2)))
+    assert ground_truth.problem('air_hockey', good) is None
+    assert 'missing' in ground_truth.problem('air_hockey', None)
+    assert 'final_positions' in ground_truth.problem(
+        'object_arrangement', good)  # two objects expected
+    assert 'trajectory' in ground_truth.problem(
+        'air_hockey', _Truth(np.zeros((1, 2)), np.array([True]), np.full((5, 2), np.nan)))
+    assert 'samples' in ground_truth.problem('air_hockey', good, trajectory_length=6)
+    arrays = ground_truth.stack('air_hockey', [good, good])
+    assert arrays['trajectories'].shape == (2, 5, 2)
+    assert arrays['distractions'][:, 0].tolist() == [0, 0]
+
+
+def test_observation_checks():
+    assert ground_truth.observation_problem(np.zeros((40, 40))) is None
+    assert 'shape' in ground_truth.observation_problem(np.zeros((40, 39)))
+    image = np.zeros((40, 40))
+    image[3, 3] = np.nan
+    assert 'NaN' in ground_truth.observation_problem(image)
+    assert '[0, 1]' in ground_truth.observation_problem(np.full((40, 40), 1.5))
+    assert 'numeric' in ground_truth.observation_problem([['a']])

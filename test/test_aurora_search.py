@@ -1,0 +1,222 @@
+"""Ask / tell: batches, the training schedule, bad results, determinism, state."""
+
+import numpy as np
+import pytest
+
+from raed_ros.aurora import Aurora, AuroraConfig, checkpoint
+from raed_ros.aurora.search import is_training_iteration
+
+
+class PrincipalComponents:
+    """
+    A linear representation: BDs are the top-2 principal components of the images.
+
+    It learns (fit recomputes the components of the collection's observations)
+    and starts from a seeded random projection, as an untrained network would.
+    """
+
+    def __init__(self, seed=0):
+        """Start from a random projection of the 1600 pixels."""
+        rng = np.random.default_rng(seed)
+        self.axes = rng.normal(size=(1600, 2)) / 40.0
+        self.centre = np.zeros(1600)
+        self.fitted_sizes = []
+
+    def fit(self, controllers, observations):
+        """Recompute the two leading principal axes of ``observations``."""
+        flat = observations.reshape(len(observations), -1).astype(np.float64)
+        self.centre = flat.mean(axis=0)
+        _, _, axes = np.linalg.svd(flat - self.centre, full_matrices=False)
+        self.axes = axes[:2].T
+        self.fitted_sizes.append(len(flat))
+        return {'samples': len(flat)}
+
+    def encode(self, controllers, observations):
+        """Project the images on the axes."""
+        flat = observations.reshape(len(observations), -1).astype(np.float64)
+        return ((flat - self.centre) @ self.axes).astype(np.float32)
+
+    def state_dict(self):
+        """Return the learned axes."""
+        return {'axes': self.axes.copy(), 'centre': self.centre.copy(),
+                'fitted_sizes': list(self.fitted_sizes)}
+
+    def load_state_dict(self, state):
+        """Restore the learned axes."""
+        self.axes, self.centre = state['axes'].copy(), state['centre'].copy()
+        self.fitted_sizes = list(state['fitted_sizes'])
+
+
+class Truth:
+    """Ground truth in the cell's layout for the toy task below."""
+
+    def __init__(self, position, moved):
+        """Air-hockey-like: one object of interest with a 3-sample trajectory."""
+        self.final_positions = np.array([position])
+        self.moved = np.array([moved])
+        self.trajectory = np.array([[3.55, 3.0], position, position])
+        self.distraction = None
+
+
+def toy_episodes(controllers):
+    """
+    Deterministic toy episodes: a blob whose place depends on two controller values.
+
+    Controllers with first value below 0.3 'miss the puck': the image is empty.
+    """
+    observations, truths = [], []
+    for controller in controllers:
+        image = np.zeros((40, 40), dtype=np.float32)
+        moved = controller[0] >= 0.3
+        position = (1 + 3 * controller[1], 1 + 3 * controller[2]) if moved else (3.55, 3.0)
+        if moved:
+            row, column = int(39 * controller[2]), int(39 * controller[1])
+            image[max(row - 1, 0):row + 2, max(column - 1, 0):column + 2] = 1.0
+        observations.append(image)
+        truths.append(Truth(np.array(position), moved))
+    return np.stack(observations), truths
+
+
+def make_search(seed=0, **config):
+    """Return a small air-hockey search with the PCA representation."""
+    settings = {'batch_size': 32, 'target_size': 60, 'iterations': 40,
+                'l_alpha': 5e-6 * 8000 / 60}
+    settings.update(config)
+    return Aurora('air_hockey', 'ae', seed=seed, config=AuroraConfig(**settings),
+                  representation=PrincipalComponents(seed))
+
+
+def step(search):
+    """One iteration on the toy task; returns the tell report."""
+    batch = search.ask()
+    observations, truths = toy_episodes(batch.controllers)
+    return search.tell(batch.episode_ids, observations, truths)
+
+
+def test_ask_gives_unique_ids_and_repeats_an_untold_batch():
+    search = make_search()
+    first = search.ask()
+    assert first.iteration == 1 and first.controllers.shape == (32, 4)
+    assert first.episode_ids.dtype == np.int64
+    assert search.ask() is first
+    step(search)
+    second = search.ask()
+    assert second.iteration == 2
+    assert not set(first.episode_ids) & set(second.episode_ids)
+    with pytest.raises(RuntimeError, match='ask'):
+        make_search().tell([], [], [])
+
+
+def test_training_fires_at_10_then_every_10():
+    fires = [i for i in range(1, 41) if is_training_iteration(i, AuroraConfig())]
+    assert fires == [10, 20, 30, 40]
+    search = make_search()
+    reports = []
+    search = make_search()
+    for _ in range(35):
+        reports.append(step(search))
+    assert [r.iteration for r in reports if r.trained] == [10, 20, 30]
+    assert len(search.representation.fitted_sizes) == 3
+    assert not search.done
+
+
+def test_l_steers_the_collection_toward_the_target():
+    search = make_search(iterations=80)
+    sizes = [step(search).collection_size for _ in range(80)]
+    # The toy task has few distinct images, so only a loose band is meaningful
+    # here; test_aurora_collection checks convergence on a continuous stream.
+    assert 0.5 * 60 < np.mean(sizes[-20:]) < 2.0 * 60
+    assert search.done
+
+
+def test_bad_results_are_rejected_with_reasons_and_nothing_is_lost():
+    search = make_search()
+    for _ in range(3):
+        step(search)
+    before = search.collection.arrays()
+    batch = search.ask()
+    observations, truths = toy_episodes(batch.controllers)
+    ids = list(batch.episode_ids)
+    observations = list(observations)
+    observations[1] = np.full((40, 40), np.nan, dtype=np.float32)
+    observations[2] = np.zeros((39, 40), dtype=np.float32)
+    truths[3] = None
+    ids = ids + [ids[0], 10 ** 9]
+    observations = observations + [observations[0], observations[0]]
+    truths = truths + [truths[0], truths[0]]
+    report = search.tell(ids, observations, truths)
+    reasons = {int(i): r for i, r in report.rejected if i != ids[0]}
+    assert 'NaN' in reasons[int(ids[1])]
+    assert 'shape' in reasons[int(ids[2])]
+    assert 'ground truth' in reasons[int(ids[3])]
+    assert 'not in the batch' in reasons[10 ** 9]
+    assert any('duplicate' in r for i, r in report.rejected if i == ids[0])
+    assert len(report.rejected) == 5 and report.missing == [] and not report.clean
+    # Every member from before is still there, unchanged, in order (no training here).
+    for name, value in before.items():
+        assert np.array_equal(search.collection[name][:len(value)], value,
+                              equal_nan=True)
+    assert search.iteration == 4
+    search.ask()
+    with pytest.raises(ValueError, match='episode ids'):
+        search.tell([1], [], [])
+
+
+def test_missing_results_are_reported_and_the_run_goes_on():
+    search = make_search()
+    batch = search.ask()
+    observations, truths = toy_episodes(batch.controllers)
+    report = search.tell(batch.episode_ids[:20], observations[:20], truths[:20])
+    assert report.missing == [int(i) for i in batch.episode_ids[20:]]
+    assert search.iteration == 1 and search.ask().iteration == 2
+
+
+def test_arrival_order_does_not_change_the_collection():
+    ordered, shuffled = make_search(seed=3), make_search(seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(12):
+        step(ordered)
+        batch = shuffled.ask()
+        observations, truths = toy_episodes(batch.controllers)
+        order = rng.permutation(len(truths))
+        shuffled.tell(batch.episode_ids[order], observations[order], [truths[i] for i in order])
+    assert np.array_equal(ordered.collection['episode_ids'], shuffled.collection['episode_ids'])
+
+
+def test_same_seed_same_collection_and_different_seed_differs():
+    runs = []
+    for seed in (5, 5, 6):
+        search = make_search(seed=seed)
+        for _ in range(15):
+            step(search)
+        runs.append(search.collection.arrays())
+    assert all(np.array_equal(runs[0][k], runs[1][k], equal_nan=True) for k in runs[0])
+    assert not np.array_equal(runs[0]['controllers'][:5], runs[2]['controllers'][:5])
+
+
+def test_state_round_trip_continues_identically(tmp_path):
+    straight = make_search(seed=7)
+    resumed = make_search(seed=7)
+    for _ in range(13):
+        step(straight)
+        step(resumed)
+    resumed.ask()  # an outstanding batch travels with the state
+    path = tmp_path / 'state.pt'
+    checkpoint.save(path, resumed.state_dict())
+    state = checkpoint.load(path)
+    resumed = Aurora.from_state_dict(state, representation=PrincipalComponents(123))
+    for _ in range(12):
+        step(straight)
+        step(resumed)
+    for name, value in straight.collection.arrays().items():
+        assert np.array_equal(resumed.collection[name], value, equal_nan=True), name
+    assert resumed.threshold == straight.threshold
+
+
+def test_config_rejects_bad_values():
+    with pytest.raises(ValueError, match='batch_size'):
+        AuroraConfig(batch_size=3)
+    with pytest.raises(ValueError, match='mutation_rate'):
+        AuroraConfig(mutation_rate=2.0)
+    assert AuroraConfig().resolved_iterations('air_hockey') == 15000
+    assert AuroraConfig().resolved_iterations('object_arrangement') == 4000
