@@ -1,0 +1,123 @@
+"""
+aurora_node: AURORA's ask / tell loop with episodes run by the graph.
+
+Each iteration it asks :class:`raed_ros.aurora.Aurora` for a batch, publishes
+the controller targets, gathers the observations and ground truth by stamp
+(:class:`raed_ros.nodes.episode_client.EpisodeClient`), tells the core (which
+trains on schedule) and records the iteration with the run recorder, so the
+run directory is the one ``raed run`` leaves. It publishes the collection's
+BDs (PointCloud2) and the run metrics (DiagnosticArray) after every iteration.
+SIGINT / SIGTERM: it stops between messages, writes a checkpoint and exits 0;
+``resume: true`` continues from it.
+"""
+
+import sys
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+from raed_ros.nodes import convert, episode_client, qos, runtime, topics
+from rclpy.node import Node
+from sensor_msgs.msg import PointCloud2
+
+NODE_PARAMETERS = {
+    'out_dir': 'runs/cell',                  # run directory (the files of `raed run`)
+    'resume': False,                         # continue from out_dir/checkpoint.pt
+    # Subscribers the command topic must have before the first batch goes out:
+    # the simulator, plus the distraction node when one is part of the graph.
+    'expected_command_subscribers': 1,
+    'graph_wait_s': 120.0,                   # give up (exit 1) if the graph is not up by then
+    'result_timeout_s': 120.0,               # re-send episodes without results after this
+    'max_resends': 2,
+    'observation_reliability': 'reliable',   # best_effort to take a sensor-data camera
+    'bd_frame': 'bd_space',                  # frame_id of the BD point cloud
+}
+
+
+class AuroraNode(Node):
+    """Parameters, live-state publishers and the episode client of the AURORA node."""
+
+    def __init__(self, executor, stop):
+        """Declare parameters and create the publishers and the episode client."""
+        super().__init__('aurora_node')
+        self.run = runtime.declare_run_parameters(self)
+        self.params = runtime.declare_node_parameters(self, NODE_PARAMETERS)
+        runtime.warn_undeclared(self)
+        self.client = episode_client.EpisodeClient(self, executor, stop, self.params)
+        self.bds = self.create_publisher(PointCloud2, topics.COLLECTION_BDS, qos.LATCHED)
+        self.diagnostics = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
+                                                 qos.LATCHED)
+
+    def publish_state(self, search, report, metrics):
+        """Publish the collection in BD space and the latest metrics."""
+        stamp = self.get_clock().now().to_msg()
+        bds = search.collection['bds'] if len(search.collection) else []
+        self.bds.publish(convert.bds_to_point_cloud(bds, self.params['bd_frame'], stamp))
+        values = {'iteration': report.iteration, 'iterations': search.iterations,
+                  'collection_size': report.collection_size, 'threshold': report.threshold,
+                  'added': report.added, 'rejected': len(report.rejected),
+                  'missing': len(report.missing), 'trained': report.trained}
+        values.update(metrics or {})
+        self.diagnostics.publish(convert.metrics_to_diagnostics(values, stamp))
+
+
+def log_report(logger, report, sim_s):
+    """Log one line of progress and every result the core rejected."""
+    for episode_id, reason in report.rejected:
+        logger.warning(f'episode {episode_id} rejected: {reason}')
+    if report.missing:
+        logger.warning(f'{len(report.missing)} episode(s) of iteration {report.iteration} '
+                       'never came back')
+    trained = ' trained' if report.trained else ''
+    logger.info(f'iteration {report.iteration}: collection {report.collection_size}, '
+                f'added {report.added}, L {report.threshold:.4g}, sim {sim_s:.2f} s{trained}')
+
+
+def drive(node, recorder, stop):
+    """Run iterations until the budget is spent or a stop is requested; return status."""
+    logger = node.get_logger()
+    search = recorder.search
+    if not node.client.wait_for_graph():
+        if stop:
+            return 0
+        logger.error(f'the graph did not come up within {node.params["graph_wait_s"]} s '
+                     '(is simulator_node running?)')
+        return 1
+    logger.info(f'graph ready; iteration {search.iteration} of {search.iterations}')
+    while not search.done and not stop:
+        batch = search.ask()
+        tick = time.perf_counter()
+        ids, observations, truths = node.client.evaluate(batch.episode_ids, batch.controllers)
+        sim_s = time.perf_counter() - tick
+        if stop and len(ids) < len(batch.episode_ids):
+            break   # the batch stays pending in the checkpoint and is asked again on resume
+        report = search.tell(ids, observations, truths)
+        metrics = recorder.record(report, sim_s=sim_s)
+        log_report(logger, report, sim_s)
+        node.publish_state(search, report, metrics)
+    return 0
+
+
+def main(args=None):
+    """Run the AURORA node; exit 0 when the run is complete or stopped cleanly."""
+    from raed_ros.aurora.runner import RunRecorder
+    stop, executor = runtime.start(args)
+    node = AuroraNode(executor, stop)
+    executor.add_node(node)
+    status = 1
+    recorder = None
+    try:
+        recorder = RunRecorder(node.params['out_dir'], node.run, resume=node.params['resume'])
+        status = drive(node, recorder, stop)
+        if stop:
+            node.get_logger().info(f'{stop.signal_name or "stop"}: writing a checkpoint')
+            recorder.checkpoint()
+        elif status == 0:
+            summary = recorder.finish()
+            node.get_logger().info(f'run complete: {summary}')
+    finally:
+        runtime.finish(node, executor)
+    return status
+
+
+if __name__ == '__main__':
+    sys.exit(main())

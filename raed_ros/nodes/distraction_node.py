@@ -1,0 +1,65 @@
+"""
+distraction_node: decides each episode's distracting influence (DI).
+
+For every controller target it sees, it draws the episode's distraction with
+:func:`raed_ros.cell.draw_distraction` keyed by (seed, episode id), exactly as
+the in-process runner does, and publishes the verdict (also "none") so the
+simulator knows what to apply. With probability ``stochasticity`` (the
+environment stochasticity) an episode gets a DI.
+"""
+
+import sys
+
+from diagnostic_msgs.msg import DiagnosticArray
+from raed_ros.nodes import convert, qos, runtime, topics
+from rclpy.node import Node
+from sensor_msgs.msg import JointState
+
+NODE_PARAMETERS = {'table_frame': 'table'}
+
+
+class DistractionNode(Node):
+    """Answers every controller target with the distraction of its episode."""
+
+    def __init__(self):
+        """Declare parameters and wire the command subscription to the verdict topic."""
+        super().__init__('distraction_node')
+        self.run = runtime.declare_run_parameters(self)
+        self.params = runtime.declare_node_parameters(self, NODE_PARAMETERS)
+        runtime.warn_undeclared(self)
+        from raed_ros.cell import draw_distraction
+        self._draw = draw_distraction
+        self.verdicts = self.create_publisher(DiagnosticArray, topics.DISTRACTIONS, qos.EPISODE)
+        self.create_subscription(JointState, topics.CONTROLLER_TARGETS, self.on_command,
+                                 qos.EPISODE)
+        self.get_logger().info(f'{self.run.scenario}: stochasticity {self.run.stochasticity}, '
+                               f'seed {self.run.seed}')
+
+    def on_command(self, msg):
+        """Publish the distraction verdict of the commanded episode."""
+        try:
+            episode_id = convert.stamp_episode(msg.header.stamp)
+        except ValueError as error:
+            self.get_logger().warning(f'dropped controller target: {error}')
+            return
+        distraction = self._draw(self.run.scenario, self.run.stochasticity, self.run.seed,
+                                 episode_id)
+        self.verdicts.publish(convert.distraction_to_message(
+            distraction, episode_id, self.params['table_frame']))
+
+
+def main(args=None):
+    """Run the node until SIGINT / SIGTERM."""
+    stop, executor = runtime.start(args)
+    node = DistractionNode()
+    executor.add_node(node)
+    try:
+        while not stop:
+            executor.spin_once(timeout_sec=runtime.SPIN_SLICE_S)
+    finally:
+        runtime.finish(node, executor)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

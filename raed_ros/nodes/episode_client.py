@@ -1,0 +1,115 @@
+"""
+The AURORA node's side of the episode topics: send a batch, gather its results.
+
+:class:`EpisodeClient` publishes one JointState per controller and collects the
+observation Image and ground-truth MarkerArray of each episode by stamp. A
+result for an episode not outstanding, or a second result for one, is logged
+and dropped. Episodes still missing after ``result_timeout_s`` are sent again
+(up to ``max_resends`` times); what never comes back is reported missing, and
+AURORA carries on without it.
+"""
+
+import time
+
+from raed_ros.nodes import convert, qos, runtime, topics
+from sensor_msgs.msg import Image, JointState
+from visualization_msgs.msg import MarkerArray
+
+
+class EpisodeClient:
+    """Runs batches of episodes through the graph from inside a node."""
+
+    def __init__(self, node, executor, stop, params):
+        """Create the command publisher and result subscriptions on ``node``."""
+        from raed_ros.cell import Distraction, GroundTruth
+        self.node = node
+        self.executor = executor
+        self.stop = stop
+        self.params = params
+        self._classes = (GroundTruth, Distraction)
+        self.commands = node.create_publisher(JointState, topics.CONTROLLER_TARGETS,
+                                              qos.EPISODE)
+        image_qos = qos.observation_qos(params['observation_reliability'])
+        self.images = node.create_subscription(Image, topics.OBSERVATION, self.on_image,
+                                               image_qos)
+        self.truths = node.create_subscription(MarkerArray, topics.GROUND_TRUTH, self.on_truth,
+                                               qos.EPISODE)
+        self.outstanding = set()
+        self.observations = {}
+        self.ground_truths = {}
+
+    def wait_for_graph(self):
+        """Wait (bounded by ``graph_wait_s``) until simulator and peers are matched."""
+        def matched():
+            return (self.commands.get_subscription_count()
+                    >= self.params['expected_command_subscribers']
+                    and self.images.get_publisher_count() > 0
+                    and self.truths.get_publisher_count() > 0)
+        return runtime.spin_until(self.executor, matched, self.stop,
+                                  self.params['graph_wait_s'])
+
+    def on_image(self, msg):
+        """Keep the observation of an outstanding episode; drop anything else."""
+        try:
+            episode_id, observation = convert.image_to_observation(msg)
+            self._check(episode_id, self.observations)
+        except ValueError as error:
+            self.node.get_logger().warning(f'dropped observation: {error}')
+            return
+        self.observations[episode_id] = observation
+
+    def on_truth(self, msg):
+        """Keep the ground truth of an outstanding episode; drop anything else."""
+        try:
+            episode_id, truth = convert.markers_to_ground_truth(msg, *self._classes)
+            self._check(episode_id, self.ground_truths)
+        except ValueError as error:
+            self.node.get_logger().warning(f'dropped ground truth: {error}')
+            return
+        self.ground_truths[episode_id] = truth
+
+    def _check(self, episode_id, received):
+        if episode_id not in self.outstanding:
+            raise ValueError(f'unknown episode id {episode_id} (not outstanding)')
+        if episode_id in received:
+            raise ValueError(f'duplicate result for episode id {episode_id}')
+
+    def _complete(self):
+        return all(e in self.observations and e in self.ground_truths
+                   for e in self.outstanding)
+
+    def evaluate(self, episode_ids, controllers):
+        """
+        Run the episodes through the graph; return ``(ids, observations, truths)``.
+
+        Only complete results (observation and ground truth) are returned, in
+        the order of ``episode_ids``; a stop request returns what has arrived.
+        """
+        episode_ids = [int(e) for e in episode_ids]
+        self.outstanding = set(episode_ids)
+        self.observations, self.ground_truths = {}, {}
+        todo = list(zip(episode_ids, controllers))
+        for attempt in range(self.params['max_resends'] + 1):
+            for episode_id, controller in todo:
+                self.commands.publish(convert.controller_to_joint_state(controller, episode_id))
+            if runtime.spin_until(self.executor, self._complete, self.stop,
+                                  self.params['result_timeout_s']) or self.stop:
+                break
+            todo = [(e, c) for e, c in todo
+                    if e not in self.observations or e not in self.ground_truths]
+            self.node.get_logger().warning(
+                f'{len(todo)} episode(s) without results after '
+                f'{self.params["result_timeout_s"]} s (attempt {attempt + 1})'
+                + ('; sending them again' if attempt < self.params['max_resends'] else ''))
+        done = [e for e in episode_ids if e in self.observations and e in self.ground_truths]
+        result = (done, [self.observations[e] for e in done],
+                  [self.ground_truths[e] for e in done])
+        self.outstanding = set()
+        self.observations, self.ground_truths = {}, {}
+        return result
+
+    def idle(self, seconds):
+        """Spin for ``seconds`` so late or stray results are seen (and dropped)."""
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline and not self.stop:
+            self.executor.spin_once(timeout_sec=runtime.SPIN_SLICE_S)

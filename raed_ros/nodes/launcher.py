@@ -1,0 +1,137 @@
+"""
+Start the node graph as separate processes and stop every one of them.
+
+There is no launch_ros here, so ``raed cell``, the benchmark and the tests use
+:class:`ProcessGraph`: each node is a child process in its own session (a
+terminal's Ctrl-C reaches only us, and we stop the children in order),
+its output streamed line by line with the node's name in front. Stopping
+sends SIGINT (the AURORA node checkpoints), then SIGTERM, then SIGKILL.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+NODES = ('simulator_node', 'distraction_node', 'aurora_node')
+MAIN_NODE = 'aurora_node'
+# Grace periods of the stop sequence, seconds.
+SIGINT_GRACE_S = 20.0
+SIGTERM_GRACE_S = 5.0
+
+
+def module_command(node):
+    """Return the command running ``node`` from this interpreter's raed_ros."""
+    return [sys.executable, '-m', f'raed_ros.nodes.{node}']
+
+
+def node_arguments(config_path=None, parameters=None, namespace=None):
+    """Return the ``--ros-args`` part of a node's command line."""
+    arguments = ['--ros-args']
+    if config_path:
+        arguments += ['--params-file', str(config_path)]
+    for name, value in (parameters or {}).items():
+        if isinstance(value, bool):
+            value = 'true' if value else 'false'
+        arguments += ['-p', f'{name}:={value}']
+    if namespace:
+        arguments += ['-r', f'__ns:={namespace}']
+    return arguments
+
+
+def child_environment(extra=None):
+    """Return the children's environment: ours, unbuffered output, plus ``extra``."""
+    env = dict(os.environ)
+    env['PYTHONUNBUFFERED'] = '1'
+    env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '0'
+    env.update(extra or {})
+    return env
+
+
+class ProcessGraph:
+    """A set of node processes that start together and always stop together."""
+
+    def __init__(self, commands, env=None, sink=None, main=MAIN_NODE):
+        """``commands`` maps node name -> argv; ``sink(line)`` receives their output."""
+        self.commands = dict(commands)
+        self.env = child_environment(env)
+        self.sink = sink or (lambda line: print(line, flush=True))
+        self.main = main
+        self.processes = {}
+        self._threads = []
+
+    def start(self):
+        """Start every node (the main node last, so its peers are up first)."""
+        order = sorted(self.commands, key=lambda name: name == self.main)
+        for name in order:
+            process = subprocess.Popen(
+                self.commands[name], env=self.env, stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+            self.processes[name] = process
+            thread = threading.Thread(target=self._pump, args=(name, process), daemon=True)
+            thread.start()
+            self._threads.append(thread)
+        return self
+
+    def _pump(self, name, process):
+        for raw in iter(process.stdout.readline, b''):
+            self.sink(f'[{name}] {raw.decode(errors="replace").rstrip()}')
+        process.stdout.close()
+
+    def wait(self, timeout_s=None, stop=None):
+        """
+        Wait for the main node to exit and return its exit status.
+
+        A peer that dies first, a stop request (``stop()`` true) or the
+        timeout end the wait early with a non-zero status.
+        """
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while True:
+            status = self.processes[self.main].poll()
+            if status is not None:
+                return status
+            for name, process in self.processes.items():
+                if name != self.main and process.poll() is not None:
+                    self.sink(f'[raed cell] {name} exited with {process.returncode}; '
+                              'stopping the graph')
+                    return 1
+            if stop is not None and stop():
+                return 130
+            if deadline is not None and time.monotonic() > deadline:
+                self.sink(f'[raed cell] timed out after {timeout_s} s; stopping the graph')
+                return 124
+            time.sleep(0.1)
+
+    def stop(self):
+        """Stop every child still running: SIGINT, SIGTERM, then SIGKILL."""
+        order = [self.main] + [n for n in self.processes if n != self.main]
+        for signum, grace in ((signal.SIGINT, SIGINT_GRACE_S),
+                              (signal.SIGTERM, SIGTERM_GRACE_S), (signal.SIGKILL, None)):
+            alive = [self.processes[n] for n in order
+                     if n in self.processes and self.processes[n].poll() is None]
+            if not alive:
+                break
+            for process in alive:
+                try:
+                    process.send_signal(signum)
+                except ProcessLookupError:
+                    pass
+            deadline = time.monotonic() + (grace or 5.0)
+            for process in alive:
+                try:
+                    process.wait(timeout=max(0.0, deadline - time.monotonic()))
+                except subprocess.TimeoutExpired:
+                    pass
+        for thread in self._threads:
+            thread.join(timeout=2.0)
+
+    def __enter__(self):
+        """Start the graph."""
+        return self.start()
+
+    def __exit__(self, *exc):
+        """Stop the graph whatever happened."""
+        self.stop()
+        return False

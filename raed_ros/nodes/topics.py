@@ -1,0 +1,13 @@
+"""
+Topic names of the graph, all relative so namespaces and remapping apply.
+
+Episode topics carry one message per episode, stamped with the episode id
+(:func:`raed_ros.nodes.convert.episode_stamp`).
+"""
+
+CONTROLLER_TARGETS = 'controller_targets'   # sensor_msgs/JointState, aurora -> sim, distraction
+DISTRACTIONS = 'distractions'               # diagnostic_msgs/DiagnosticArray, distraction -> sim
+OBSERVATION = 'observation'                 # sensor_msgs/Image, sim -> aurora
+GROUND_TRUTH = 'ground_truth'               # visualization_msgs/MarkerArray, sim -> aurora
+COLLECTION_BDS = 'collection/bds'           # sensor_msgs/PointCloud2, aurora (latched)
+DIAGNOSTICS = 'diagnostics'                 # diagnostic_msgs/DiagnosticArray, aurora (latched)

@@ -1,0 +1,173 @@
+"""Message <-> numpy conversion: round trips and the reasons bad messages are refused."""
+
+import math
+
+from builtin_interfaces.msg import Time
+import numpy as np
+import pytest
+from raed_ros import paper
+from raed_ros.nodes import convert
+
+
+@pytest.mark.parametrize('episode_id', [0, 1, 999_999_999, 1_000_000_000, 123_456_789_012])
+def test_episode_id_round_trips_through_the_stamp(episode_id):
+    assert convert.stamp_episode(convert.episode_stamp(episode_id)) == episode_id
+
+
+def test_stamp_without_episode_id_is_refused():
+    with pytest.raises(ValueError, match='encodes no episode id'):
+        convert.stamp_episode(Time(sec=-1, nanosec=0))
+    with pytest.raises(ValueError, match='outside'):
+        convert.episode_stamp(-5)
+
+
+def test_joint_names_document_both_controller_layouts():
+    assert convert.joint_names(4) == ['joint_1', 'joint_2', 'joint_3', 'joint_4']
+    names = convert.joint_names(8)
+    assert names[:4] == [f'stage_1/joint_{i}' for i in range(1, 5)]
+    assert names[4:] == [f'stage_2/joint_{i}' for i in range(1, 5)]
+
+
+@pytest.mark.parametrize('dim', [4, 8])
+def test_controller_round_trip_is_exact(dim):
+    rng = np.random.default_rng(3)
+    controllers = np.concatenate([rng.random((200, dim)), rng.random((20, dim)) * 1e-12,
+                                  np.zeros((1, dim)), np.ones((1, dim)),
+                                  np.full((1, dim), 0.5)])
+    for episode_id, controller in enumerate(controllers):
+        msg = convert.controller_to_joint_state(controller, episode_id)
+        decoded_id, decoded = convert.joint_state_to_controller(msg, dim)
+        assert decoded_id == episode_id
+        # The simulator must see exactly the joint targets the in-process run computes.
+        assert np.array_equal(convert.controller_to_angles(decoded),
+                              convert.controller_to_angles(controller))
+        assert np.allclose(decoded, controller, rtol=0, atol=1e-15)
+
+
+def test_angles_match_the_cell_mapping():
+    from raed_ros.cell.scenarios import joint_targets
+    controller = np.random.default_rng(1).random(8)
+    assert convert.controller_to_angles(controller).tolist() == joint_targets(controller)
+
+
+def test_joint_state_in_any_name_order_is_accepted():
+    msg = convert.controller_to_joint_state([0.1, 0.2, 0.3, 0.4], 7)
+    msg.name = list(reversed(msg.name))
+    msg.position = list(reversed(msg.position))
+    _, controller = convert.joint_state_to_controller(msg, 4)
+    assert np.allclose(controller, [0.1, 0.2, 0.3, 0.4])
+
+
+@pytest.mark.parametrize('damage, reason', [
+    (lambda m: setattr(m, 'name', ['a', 'b', 'c', 'd']), 'names'),
+    (lambda m: setattr(m, 'position', [0.0, 0.0, 0.0]), 'positions'),
+    (lambda m: setattr(m, 'position', [0.0, math.nan, 0.0, 0.0]), 'NaN'),
+    (lambda m: setattr(m, 'position', [0.0, 4.0, 0.0, 0.0]), r'outside \[-pi, pi\]'),
+])
+def test_bad_joint_state_is_refused_with_its_reason(damage, reason):
+    msg = convert.controller_to_joint_state([0.5] * 4, 1)
+    damage(msg)
+    with pytest.raises(ValueError, match=reason):
+        convert.joint_state_to_controller(msg, 4)
+
+
+def test_eight_values_are_refused_for_air_hockey():
+    msg = convert.controller_to_joint_state([0.5] * 8, 1)
+    with pytest.raises(ValueError, match='names'):
+        convert.joint_state_to_controller(msg, 4)
+
+
+def test_observation_round_trip_is_exact_in_32fc1():
+    observation = np.random.default_rng(0).random(paper.OBSERVATION_SHAPE).astype(np.float32)
+    msg = convert.observation_to_image(observation, 42, 'camera')
+    assert (msg.encoding, msg.height, msg.width, msg.step) == ('32FC1', 40, 40, 160)
+    assert msg.header.frame_id == 'camera'
+    episode_id, decoded = convert.image_to_observation(msg)
+    assert episode_id == 42 and decoded.dtype == np.float32
+    assert np.array_equal(decoded, observation)
+
+
+def test_mono8_observation_is_quantised():
+    observation = np.linspace(0, 1, 1600, dtype=np.float32).reshape(40, 40)
+    msg = convert.observation_to_image(observation, 1, 'camera', encoding='mono8')
+    _, decoded = convert.image_to_observation(msg)
+    assert np.max(np.abs(decoded - observation)) <= 0.5 / 255 + 1e-6
+
+
+@pytest.mark.parametrize('damage, reason', [
+    (lambda m: setattr(m, 'height', 39), '39x40'),
+    (lambda m: setattr(m, 'encoding', 'rgb8'), 'encoding'),
+    (lambda m: setattr(m, 'step', 120), 'step'),
+])
+def test_bad_image_is_refused_with_its_reason(damage, reason):
+    msg = convert.observation_to_image(np.zeros((40, 40)), 1, 'camera')
+    damage(msg)
+    with pytest.raises(ValueError, match=reason):
+        convert.image_to_observation(msg)
+
+
+def test_image_with_nan_or_out_of_range_pixels_is_refused():
+    for value, reason in ((np.nan, 'NaN'), (2.0, 'outside')):
+        observation = np.zeros((40, 40), dtype=np.float32)
+        observation[3, 4] = value
+        msg = convert.observation_to_image(observation, 1, 'camera')
+        with pytest.raises(ValueError, match=reason):
+            convert.image_to_observation(msg)
+
+
+def test_distraction_round_trip_is_exact():
+    from raed_ros.cell import Distraction, draw_distraction
+    for scenario in paper.SCENARIOS:
+        drawn = [draw_distraction(scenario, 1.0, 5, e) for e in range(5)] + [None]
+        for episode_id, distraction in enumerate(drawn):
+            msg = convert.distraction_to_message(distraction, episode_id, 'table')
+            decoded_id, decoded = convert.message_to_distraction(msg, Distraction)
+            assert decoded_id == episode_id
+            assert decoded == distraction
+
+
+def test_bad_distraction_is_refused():
+    from raed_ros.cell import Distraction, draw_distraction
+    msg = convert.distraction_to_message(draw_distraction('air_hockey', 1.0, 5, 1), 1, 'table')
+    msg.status[0].values[2].value = '[1.0'
+    with pytest.raises(ValueError, match='unreadable'):
+        convert.message_to_distraction(msg, Distraction)
+    msg.status = []
+    with pytest.raises(ValueError, match='one status'):
+        convert.message_to_distraction(msg, Distraction)
+
+
+def test_bds_point_cloud_layout():
+    bds = np.array([[0.5, -1.0], [2.0, 3.0]])
+    msg = convert.bds_to_point_cloud(bds, 'bd', Time())
+    points = np.frombuffer(bytes(msg.data), dtype='<f4').reshape(-1, 3)
+    assert [f.name for f in msg.fields] == ['x', 'y', 'z']
+    assert np.array_equal(points[:, :2], bds.astype(np.float32)) and not points[:, 2].any()
+
+
+@pytest.mark.parametrize('scenario', paper.SCENARIOS)
+def test_ground_truth_round_trip_is_exact(scenario):
+    from raed_ros.cell import Distraction, draw_distraction, GroundTruth, run_episode
+    dim = 4 if scenario == 'air_hockey' else 8
+    distraction = draw_distraction(scenario, 1.0, 2, 0)
+    truth = run_episode(scenario, np.full(dim, 0.3), distraction=distraction).ground_truth
+    msg = convert.ground_truth_to_markers(truth, 77, 'table')
+    assert {m.header.frame_id for m in msg.markers} == {'table'}
+    episode_id, decoded = convert.markers_to_ground_truth(msg, GroundTruth, Distraction)
+    assert episode_id == 77
+    assert np.array_equal(decoded.final_positions, truth.final_positions)
+    assert np.array_equal(decoded.moved, truth.moved)
+    assert decoded.distraction == truth.distraction
+    if truth.trajectory is None:
+        assert decoded.trajectory is None
+    else:
+        assert np.array_equal(decoded.trajectory, truth.trajectory)
+
+
+def test_ground_truth_from_several_episodes_is_refused():
+    from raed_ros.cell import Distraction, GroundTruth, run_episode
+    truth = run_episode('air_hockey', np.full(4, 0.3)).ground_truth
+    msg = convert.ground_truth_to_markers(truth, 5, 'table')
+    msg.markers[-1].header.stamp = convert.episode_stamp(6)
+    with pytest.raises(ValueError, match='several episodes'):
+        convert.markers_to_ground_truth(msg, GroundTruth, Distraction)

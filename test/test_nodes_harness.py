@@ -1,0 +1,131 @@
+"""
+Shared harness of the node tests: a private ROS world per test.
+
+Each test gets its own ROS domain id (so parallel or repeated runs never see
+each other's nodes), discovery limited to localhost, ROS_LOG_DIR in its temp
+dir, an rclpy context of its own, deadlines on every wait and child processes
+that are always stopped (SIGINT, SIGTERM, SIGKILL). Other test modules import
+these helpers; the two tests here check the harness itself.
+"""
+
+import os
+import random
+import sys
+import time
+
+import pytest
+from raed_ros.nodes import launcher
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+
+# Domain ids usable on Linux without port clashes (ROS 2 docs: 0-101).
+DOMAIN_IDS = range(1, 101)
+_used_domains = set()
+
+
+def fresh_domain_id():
+    """Return a domain id not used before in this test session, chosen at random."""
+    free = [d for d in DOMAIN_IDS if d not in _used_domains]
+    domain_id = random.SystemRandom().choice(free)
+    _used_domains.add(domain_id)
+    return domain_id
+
+
+class RosWorld:
+    """A private domain, its environment for child processes and an rclpy context."""
+
+    def __init__(self, tmp_path):
+        """Pick the domain and prepare the log directory."""
+        self.domain_id = fresh_domain_id()
+        self.log_dir = tmp_path / 'ros_log'
+        self.log_dir.mkdir()
+        self.env = {'ROS_DOMAIN_ID': str(self.domain_id),
+                    'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+                    'ROS_LOG_DIR': str(self.log_dir)}
+        self.context = Context()
+        self.executor = None
+        self.graphs = []
+        self.lines = []
+
+    def start(self):
+        """Initialise rclpy in this world's domain."""
+        rclpy.init(context=self.context, domain_id=self.domain_id)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        return self
+
+    def node(self, name):
+        """Create a test node in this world."""
+        node = rclpy.create_node(name, context=self.context)
+        self.executor.add_node(node)
+        return node
+
+    def spin_until(self, predicate, timeout_s, what):
+        """Spin the test executor until ``predicate()``; fail the test at the deadline."""
+        deadline = time.monotonic() + timeout_s
+        while not predicate():
+            if time.monotonic() > deadline:
+                pytest.fail(f'timed out after {timeout_s} s waiting for {what}\n'
+                            + '\n'.join(self.lines[-60:]))
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def launch(self, commands, main=launcher.MAIN_NODE):
+        """Start node processes in this world; they are stopped at teardown."""
+        graph = launcher.ProcessGraph(commands, env=self.env, sink=self.lines.append, main=main)
+        self.graphs.append(graph)
+        return graph.start()
+
+    def log_contains(self, text):
+        """Return True when a child printed a line containing ``text``."""
+        return any(text in line for line in list(self.lines))
+
+    def close(self):
+        """Stop every child and shut the context down."""
+        for graph in self.graphs:
+            graph.stop()
+        if self.executor is not None:
+            self.executor.shutdown(timeout_sec=1.0)
+        if self.context.ok():
+            rclpy.shutdown(context=self.context)
+
+
+@pytest.fixture
+def ros_world(tmp_path, monkeypatch):
+    """Yield a started :class:`RosWorld`; everything is torn down afterwards."""
+    world = RosWorld(tmp_path)
+    for key, value in world.env.items():
+        monkeypatch.setenv(key, value)
+    world.start()
+    try:
+        yield world
+    finally:
+        world.close()
+
+
+def node_command(node, parameters=None, config_path=None):
+    """Return argv for running ``node`` from this interpreter with ``parameters``."""
+    return launcher.module_command(node) + launcher.node_arguments(config_path, parameters)
+
+
+def test_each_world_has_its_own_domain(tmp_path):
+    (tmp_path / 'a').mkdir()
+    (tmp_path / 'b').mkdir()
+    first, second = RosWorld(tmp_path / 'a'), RosWorld(tmp_path / 'b')
+    assert first.domain_id != second.domain_id
+    assert first.env['ROS_LOG_DIR'] != second.env['ROS_LOG_DIR']
+
+
+def test_children_are_killed_even_when_they_ignore_signals(ros_world, monkeypatch):
+    stubborn = [sys.executable, '-c',
+                'import signal, time\n'
+                'signal.signal(signal.SIGINT, signal.SIG_IGN)\n'
+                'signal.signal(signal.SIGTERM, signal.SIG_IGN)\n'
+                'print("up", flush=True)\n'
+                'time.sleep(600)\n']
+    monkeypatch.setattr(launcher, 'SIGINT_GRACE_S', 0.5)
+    monkeypatch.setattr(launcher, 'SIGTERM_GRACE_S', 0.5)
+    graph = ros_world.launch({'aurora_node': stubborn})
+    ros_world.spin_until(lambda: ros_world.log_contains('up'), 30, 'the child to start')
+    graph.stop()
+    assert graph.processes['aurora_node'].poll() is not None
+    assert os.environ['ROS_DOMAIN_ID'] == str(ros_world.domain_id)

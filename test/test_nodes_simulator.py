@@ -1,0 +1,116 @@
+"""simulator_node and distraction_node as processes, driven by a test client node."""
+
+import math
+
+import numpy as np
+import pytest
+from raed_ros.cell import Distraction, draw_distraction, GroundTruth, Simulator
+from raed_ros.nodes import convert, qos, topics
+from sensor_msgs.msg import Image, JointState
+from test_nodes_harness import node_command, ros_world  # noqa: F401 (fixture)
+from visualization_msgs.msg import MarkerArray
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+SCENARIO = 'air_hockey'
+SEED = 3
+STARTUP_S = 90.0
+
+
+class Client:
+    """Plays the AURORA node: sends controller targets, keeps the results by episode."""
+
+    def __init__(self, world):
+        self.world = world
+        self.node = world.node('test_client')
+        self.commands = self.node.create_publisher(JointState, topics.CONTROLLER_TARGETS,
+                                                   qos.EPISODE)
+        self.images, self.truths = {}, {}
+        self.node.create_subscription(Image, topics.OBSERVATION, self._on_image, qos.EPISODE)
+        self.node.create_subscription(MarkerArray, topics.GROUND_TRUTH, self._on_truth,
+                                      qos.EPISODE)
+
+    def _on_image(self, msg):
+        self.images.setdefault(convert.stamp_episode(msg.header.stamp), []).append(msg)
+
+    def _on_truth(self, msg):
+        episode_id, truth = convert.markers_to_ground_truth(msg, GroundTruth, Distraction)
+        self.truths.setdefault(episode_id, []).append(truth)
+
+    def wait_matched(self, subscribers):
+        self.world.spin_until(lambda: self.commands.get_subscription_count() >= subscribers,
+                              STARTUP_S, f'{subscribers} command subscriber(s)')
+
+    def send(self, controllers, first_id=0):
+        ids = list(range(first_id, first_id + len(controllers)))
+        for episode_id, controller in zip(ids, controllers):
+            self.commands.publish(convert.controller_to_joint_state(controller, episode_id))
+        return ids
+
+    def wait_results(self, ids, timeout_s=60.0):
+        self.world.spin_until(lambda: all(e in self.images and e in self.truths for e in ids),
+                              timeout_s, f'results of episodes {ids}')
+
+
+def simulator(parameters=None):
+    base = {'scenario': SCENARIO, 'stochasticity': 1.0, 'seed': SEED, 'workers': 1}
+    base.update(parameters or {})
+    return node_command('simulator_node', base)
+
+
+def test_graph_episodes_equal_in_process_episodes_and_bad_targets_are_dropped(ros_world):
+    world = ros_world
+    world.launch({'simulator_node': simulator(),
+                  'distraction_node': node_command('distraction_node', {
+                      'scenario': SCENARIO, 'stochasticity': 1.0, 'seed': SEED})},
+                 main='simulator_node')
+    client = Client(world)
+    client.wait_matched(2)
+    world.spin_until(lambda: world.log_contains('ready'), STARTUP_S, 'the simulator')
+    good = convert.controller_to_joint_state([0.5] * 4, 100)
+    bad = []
+    for damage in (lambda m: setattr(m, 'name', ['a', 'b', 'c', 'd']),
+                   lambda m: setattr(m, 'position', [0.0, 0.0, 0.0]),
+                   lambda m: setattr(m, 'position', [0.0, math.nan, 0.0, 0.0])):
+        msg = convert.controller_to_joint_state([0.5] * 4, 200 + len(bad))
+        damage(msg)
+        bad.append(msg)
+    for msg in bad + [good, good]:
+        client.commands.publish(msg)
+    controllers = np.random.default_rng(0).random((6, 4))
+    ids = client.send(controllers)
+    client.wait_results(ids + [100])
+
+    for text in ("names ['a'", 'but 3 positions', 'NaN', 'duplicate episode id 100'):
+        world.spin_until(lambda: any(
+            'dropped controller target' in line and text in line for line in world.lines),
+            10, f'the simulator to log {text!r}')
+    assert not set(range(200, 203)) & set(client.images)
+    assert len(client.images[100]) == 1            # the duplicate was not run again
+
+    distractions = [draw_distraction(SCENARIO, 1.0, SEED, e) for e in ids]
+    with Simulator(SCENARIO, workers=1) as sim:
+        expected = sim.evaluate(controllers, distractions)
+    for episode_id, episode in zip(ids, expected):
+        (image,), (truth,) = client.images[episode_id], client.truths[episode_id]
+        assert image.header.frame_id == 'camera' and image.encoding == '32FC1'
+        assert np.array_equal(convert.image_to_observation(image)[1], episode.observation)
+        assert truth.distraction == episode.ground_truth.distraction is not None
+        assert np.array_equal(truth.final_positions, episode.ground_truth.final_positions)
+        assert np.array_equal(truth.trajectory, episode.ground_truth.trajectory)
+    assert world.graphs[0].processes['simulator_node'].poll() is None
+
+
+def test_without_distraction_node_the_cell_runs_distraction_free(ros_world):
+    world = ros_world
+    world.launch({'simulator_node': simulator({'distraction_wait_s': 0.5})},
+                 main='simulator_node')
+    client = Client(world)
+    client.wait_matched(1)
+    ids = client.send(np.full((3, 4), 0.4))
+    client.wait_results(ids)
+    more = client.send(np.full((2, 4), 0.6), first_id=10)
+    client.wait_results(more)
+    assert all(client.truths[e][0].distraction is None for e in ids + more)
+    notices = [line for line in world.lines if 'running distraction-free' in line]
+    assert len(notices) == 1
