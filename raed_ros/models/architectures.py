@@ -1,0 +1,192 @@
+"""
+The networks of Tables 2 and 3, as data, and the one builder that reads them.
+
+Each scenario has one table. A convolutional row is ``(filters, kernel, stride)``;
+a fully connected row is the number of neurons. The paper gives no padding and no
+linear layer between the convolutions and the latent, and none is needed: with
+zero padding the shapes close exactly (checked by :func:`conv_sizes` when a network
+is built), e.g. Table 2's AE encoder maps 40 -> 32 -> 13 -> 7 -> 1.
+
+Choices the paper leaves open, with the reason:
+
+* hidden activation: leaky ReLU (slope 0.01). The tables have layers of 2 filters
+  and a 2-D latent; a unit that a plain ReLU kills would take half of such a layer
+  with it, and a leaky slope keeps a gradient through it.
+* latent: no activation, so a BD is any point of R^2 (the KL / linear penalties of
+  Sec. 3 are what bound it, not a squashing function).
+* output: a sigmoid, because observations are pixel activations in [0, 1] and
+  Appendix A reads predictions on that scale (thresholded at 0.5).
+* reshape: the 2-D latent enters a decoder as a 2-channel 1 x 1 image (the output
+  of an AE encoder already has that shape).
+* air-hockey AE decoder (not listed in Table 3; Sec. B.2 says it has 6 transposed
+  convolutional layers): the mirror of the AE-SMALL encoder, 1 -> 3 -> 5 -> 12 ->
+  16 -> 35 -> 40, as Table 2's AE decoder mirrors its encoder. It has exactly 6
+  layers and closes on 40 x 40 with the same rules.
+* RAED-KLPENALTY: the encoder's output layer has twice the latent size (the mean
+  and the log-variance); nothing else changes.
+"""
+
+import dataclasses
+
+from raed_ros import paper
+import torch
+from torch import nn
+
+LEAKY_SLOPE = 0.01   # hidden activation, see the module docstring
+LATENT_DIM = paper.BD_DIMENSIONALITY     # Table 1, "Behavioural Descriptor Dimensionality"
+IMAGE_SIZE = paper.OBSERVATION_SHAPE[0]  # Sec. 4.1 / 4.2, "a 40 x 40 image"
+
+
+@dataclasses.dataclass(frozen=True)
+class Architecture:
+    """One scenario's networks: rows of Table 2 or Table 3."""
+
+    controller_dim: int
+    ae_encoder: tuple      # (filters, kernel, stride) per convolution
+    ae_decoder: tuple      # (filters, kernel, stride) per transposed convolution
+    raed_encoder: tuple    # neurons per fully connected layer, output layer last
+    raed_decoder: tuple    # (filters, kernel, stride) per transposed convolution
+
+
+ARCHITECTURES = {
+    # Table 2 (AE and RAED), Sec. 4.1 controller of 8 parameters.
+    'object_arrangement': Architecture(
+        controller_dim=paper.CONTROLLER_DIM_OBJECT_ARRANGEMENT,
+        ae_encoder=((2, 9, 1), (4, 8, 2), (6, 7, 1), (2, 7, 1)),
+        ae_decoder=((6, 7, 1), (4, 7, 1), (2, 8, 2), (1, 9, 1)),
+        raed_encoder=(10, 20, 2),
+        raed_decoder=((10, 3, 1), (10, 3, 1), (20, 4, 2), (20, 5, 1), (40, 5, 2), (1, 6, 1)),
+    ),
+    # Table 3 (AE-SMALL, RAED-LARGE), Sec. 4.2 controller of 4 parameters.
+    'air_hockey': Architecture(
+        controller_dim=paper.CONTROLLER_DIM_AIR_HOCKEY,
+        ae_encoder=((10, 6, 1), (10, 5, 2), (20, 5, 1), (20, 4, 2), (30, 3, 1), (2, 3, 1)),
+        # Not in Table 3: the mirror of the encoder (see the module docstring).
+        ae_decoder=((30, 3, 1), (20, 3, 1), (20, 4, 2), (10, 5, 1), (10, 5, 2), (1, 6, 1)),
+        raed_encoder=(20, 30, 40, 40, 30, 20, 2),
+        raed_decoder=((10, 2, 1), (10, 3, 1), (20, 3, 1), (20, 3, 1), (30, 3, 1), (40, 3, 1),
+                      (60, 5, 1), (60, 5, 2), (1, 6, 1)),
+    ),
+}
+
+
+def architecture(scenario):
+    """Return the :class:`Architecture` of ``scenario`` (ValueError if unknown)."""
+    if scenario not in ARCHITECTURES:
+        raise ValueError(f'scenario: unknown {scenario!r}; expected one of '
+                         f'{tuple(ARCHITECTURES)}')
+    return ARCHITECTURES[scenario]
+
+
+def conv_sizes(size, rows, transposed):
+    """
+    Return the spatial size after each row, zero padding, as PyTorch computes it.
+
+    Used to check that a table closes (40 -> 1 for encoders, 1 -> 40 for decoders)
+    before any weight is made, so a wrong row is a clear error, not a shape crash.
+    """
+    sizes = []
+    for _, kernel, stride in rows:
+        size = (size - 1) * stride + kernel if transposed else (size - kernel) // stride + 1
+        sizes.append(size)
+    return sizes
+
+
+def _conv_stack(rows, in_channels, transposed, name):
+    start, end = (1, IMAGE_SIZE) if transposed else (IMAGE_SIZE, 1)
+    sizes = conv_sizes(start, rows, transposed)
+    if sizes[-1] != end:
+        raise ValueError(f'{name}: the rows map {start} -> {sizes} instead of ending at {end}')
+    conv = nn.ConvTranspose2d if transposed else nn.Conv2d
+    layers = []
+    for index, (filters, kernel, stride) in enumerate(rows):
+        layers.append(conv(in_channels, filters, kernel, stride))
+        if index < len(rows) - 1:
+            layers.append(nn.LeakyReLU(LEAKY_SLOPE))
+        in_channels = filters
+    return layers
+
+
+class ImageEncoder(nn.Module):
+    """AE encoder: a (B, 1, 40, 40) image to a (B, latent) vector."""
+
+    def __init__(self, rows, name='ae_encoder'):
+        """Build the convolutions of ``rows``; the last row's filters are the latent size."""
+        super().__init__()
+        self.layers = nn.Sequential(*_conv_stack(rows, 1, False, name))
+
+    def forward(self, image):
+        """Encode; the 1 x 1 output map is flattened to the latent vector."""
+        return self.layers(image).flatten(1)
+
+
+class ControllerEncoder(nn.Module):
+    """RAED encoder: a (B, controller_dim) controller to a (B, width of last row) vector."""
+
+    def __init__(self, controller_dim, widths):
+        """Build the fully connected layers of ``widths``, the output layer last."""
+        super().__init__()
+        layers = []
+        for index, width in enumerate(widths):
+            layers.append(nn.Linear(controller_dim, width))
+            if index < len(widths) - 1:
+                layers.append(nn.LeakyReLU(LEAKY_SLOPE))
+            controller_dim = width
+        self.layers = nn.Sequential(*layers)
+
+    def forward(self, controller):
+        """
+        Encode controllers.
+
+        In eval mode each row is computed on its own (a product and a sum over the
+        inputs, in a fixed order), so a controller's BD is bitwise the same whatever
+        other controllers share its batch; a matrix product's blocking would change
+        the rounding with the batch size.
+        """
+        if self.training:
+            return self.layers(controller)
+        for layer in self.layers:
+            if isinstance(layer, nn.Linear):
+                products = controller[:, :, None] * layer.weight.t()[None]
+                controller = products.sum(1) + layer.bias
+            else:
+                controller = layer(controller)
+        return controller
+
+
+class ImageDecoder(nn.Module):
+    """A decoder of AE or RAED: a (B, latent) vector to a (B, 1, 40, 40) image in [0, 1]."""
+
+    def __init__(self, rows, latent_dim=LATENT_DIM, name='decoder'):
+        """Build the transposed convolutions of ``rows`` from a latent_dim x 1 x 1 input."""
+        super().__init__()
+        self.layers = nn.Sequential(*_conv_stack(rows, latent_dim, True, name))
+
+    def forward(self, z):
+        """Decode: reshape z to a 1 x 1 image, deconvolve, squash into [0, 1]."""
+        return torch.sigmoid(self.layers(z[:, :, None, None]))
+
+
+def build_networks(method, scenario):
+    """
+    Return ``(encoder, decoder)`` for ``method`` on ``scenario``.
+
+    ``ae`` encodes images; ``raed``, ``raed-kl`` and ``raed-lin`` encode
+    controllers (``raed-kl``'s encoder outputs mean and log-variance, twice the
+    latent size). All decoders share :class:`ImageDecoder`.
+    """
+    arch = architecture(scenario)
+    if method == 'ae':
+        if arch.ae_encoder[-1][0] != LATENT_DIM:
+            raise ValueError(f'ae_encoder: last row must have {LATENT_DIM} filters')
+        return (ImageEncoder(arch.ae_encoder),
+                ImageDecoder(arch.ae_decoder, name='ae_decoder'))
+    if method in ('raed', 'raed-kl', 'raed-lin'):
+        widths = list(arch.raed_encoder)
+        if widths[-1] != LATENT_DIM:
+            raise ValueError(f'raed_encoder: output layer must have {LATENT_DIM} neurons')
+        if method == 'raed-kl':
+            widths[-1] = 2 * LATENT_DIM
+        return (ControllerEncoder(arch.controller_dim, widths),
+                ImageDecoder(arch.raed_decoder, name='raed_decoder'))
+    raise ValueError(f'method: unknown {method!r}; expected one of {paper.METHODS}')

@@ -1,0 +1,332 @@
+"""
+A representation learner that gives each controller its behavioural descriptor (BD).
+
+One class covers the four methods of the paper, which differ only in the encoder's
+input and the penalty P of the loss (Sec. 3):
+
+* ``ae``: image x -> z -> image, loss Eq. 1 (the BD comes from the observation);
+* ``raed``: controller a -> z -> predicted image, loss C of Eq. 2;
+* ``raed-kl`` (RAED-KLPENALTY): the encoder outputs a mean and a log-variance, z is
+  sampled in training, loss C + KL; the BD is the mean;
+* ``raed-lin`` (RAED-LINPENALTY): loss C + ||z||^2.
+"""
+
+import dataclasses
+import os
+import pathlib
+import time
+
+import numpy as np
+from raed_ros import paper
+from raed_ros.models import architectures
+from raed_ros.models import training
+from raed_ros.models.training_config import autocast_dtype, resolve_device, TrainingConfig
+import torch
+
+FORMAT = 'raed_ros.models.representation/1'
+CONTROLLER_METHODS = ('raed', 'raed-kl', 'raed-lin')
+
+
+class Representation:
+    """AE / RAED / RAED-KLPENALTY / RAED-LINPENALTY with Table 4's training."""
+
+    def __init__(self, method, scenario='air_hockey', config=None, seed=0):
+        """Build the networks of ``method`` for ``scenario`` from ``seed`` (untrained)."""
+        if method not in paper.METHODS:
+            raise ValueError(f'method: unknown {method!r}; expected one of {paper.METHODS}')
+        if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+            raise ValueError(f'seed: must be a non-negative integer, got {seed!r}')
+        self.method = method
+        self.scenario = scenario
+        self.architecture = architectures.architecture(scenario)
+        self.config = TrainingConfig() if config is None else config
+        if not isinstance(self.config, TrainingConfig):
+            raise ValueError(f'config: expected a TrainingConfig, got {type(config).__name__}')
+        self.seed = int(seed)
+        self.device = resolve_device(self.config)
+        self.fits = 0
+        # One numpy Generator drives everything random: weight initialisation, the
+        # split, the shuffling and (through a seeded torch.Generator) KL sampling.
+        self._rng = np.random.default_rng(self.seed)
+        self._build(training.seed_from(self._rng))
+        self._noise = torch.Generator(device=self.device)
+        self._noise.manual_seed(training.seed_from(self._rng))
+
+    # --- construction -----------------------------------------------------------
+    def _build(self, init_seed):
+        with training.seeded_torch(init_seed):
+            encoder, decoder = architectures.build_networks(self.method, self.scenario)
+        self.encoder = encoder.to(self.device)
+        self.decoder = decoder.to(self.device)
+        if self.config.fast_path:
+            # Only the 4-D convolution weights change layout; linear layers are untouched.
+            self.encoder.to(memory_format=torch.channels_last)
+            self.decoder.to(memory_format=torch.channels_last)
+        self.optimizer = torch.optim.Adam(
+            list(self.encoder.parameters()) + list(self.decoder.parameters()),
+            lr=self.config.learning_rate, betas=tuple(self.config.adam_betas))
+
+    @property
+    def uses_controllers(self):
+        """Tell whether the encoder reads controllers (RAED variants) or images (AE)."""
+        return self.method in CONTROLLER_METHODS
+
+    # --- inputs -------------------------------------------------------------------
+    def _check(self, controllers, observations, need_observations):
+        n = None
+        if controllers is not None or self.uses_controllers:
+            controllers = _as_array('controllers', controllers, 2)
+            dim = self.architecture.controller_dim
+            if controllers.shape[1] != dim:
+                raise ValueError(f'controllers: expected {dim} parameters per controller '
+                                 f'({self.scenario}), got shape {controllers.shape}')
+            n = len(controllers)
+        if observations is not None or need_observations:
+            observations = _as_array('observations', observations, 3)
+            if observations.shape[1:] != paper.OBSERVATION_SHAPE:
+                raise ValueError(f'observations: expected images of shape '
+                                 f'{paper.OBSERVATION_SHAPE}, got {observations.shape[1:]}')
+            if observations.size and (observations.min() < 0 or observations.max() > 1):
+                raise ValueError('observations: pixel values must be in [0, 1]')
+            if n is not None and len(observations) != n:
+                raise ValueError(f'observations: {len(observations)} images for {n} '
+                                 'controllers')
+        return controllers, observations
+
+    def _images(self, observations):
+        images = torch.as_tensor(observations, device=self.device)[:, None]
+        if self.config.fast_path:
+            images = images.contiguous(memory_format=torch.channels_last)
+        return images
+
+    # --- forward --------------------------------------------------------------------
+    def _latent(self, inputs, sample):
+        """Return ``(z, penalty per sample or None)``; ``sample`` draws z for RAED-KL."""
+        out = self.encoder(inputs)
+        if self.method == 'raed-kl':
+            mean, log_variance = out.float().chunk(2, dim=1)
+            z = mean
+            if sample:
+                noise = torch.randn(mean.shape, generator=self._noise, device=self.device)
+                z = mean + (0.5 * log_variance).exp() * noise
+            return z, training.kl_penalty(mean, log_variance)
+        if self.method == 'raed-lin':
+            return out, training.linear_penalty(out)
+        return out, None
+
+    def _losses(self, inputs, targets, sample):
+        """Return per-sample ``(loss C + w P, error C)``."""
+        z, penalty = self._latent(inputs, sample)
+        error = training.reconstruction_error(self.decoder(z), targets)
+        if penalty is None:
+            return error, error
+        return error + self.config.penalty_weight * penalty, error
+
+    # --- training -------------------------------------------------------------------
+    def fit(self, controllers, observations):
+        """
+        Train on a data set as Table 4 prescribes and return a :class:`TrainReport`.
+
+        ``controllers`` (N, D) and ``observations`` (N, 40, 40) in [0, 1]; the AE
+        learns from the observations, the RAED variants from the controllers, both
+        against the observations. Warm start (the default) continues from the last fit.
+        """
+        controllers, observations = self._check(controllers, observations, True)
+        if len(observations) < 2:
+            raise ValueError('observations: need at least 2 samples to train')
+        started = time.perf_counter()
+        config = self.config
+        if self.fits and not config.warm_start:
+            self._build(training.seed_from(self._rng))
+        train_idx, val_idx = training.split_indices(
+            len(observations), config.validation_fraction, config.max_train_samples, self._rng)
+        images = self._images(observations)
+        inputs = (torch.as_tensor(controllers, device=self.device) if self.uses_controllers
+                  else images)
+        dtype = autocast_dtype(config, self.device)
+        val_tensor = torch.as_tensor(val_idx, device=self.device)
+        train_losses, val_losses, epoch_seconds = [], [], []
+        stopped = False
+        for _ in range(config.max_epochs):
+            epoch_start = time.perf_counter()
+            order = torch.as_tensor(self._rng.permutation(train_idx), device=self.device)
+            train_losses.append(self._train_epoch(inputs, images, order, dtype))
+            val_losses.append(self._validation_error(inputs, images, val_tensor, dtype))
+            epoch_seconds.append(time.perf_counter() - epoch_start)
+            if config.early_stopping and training.should_stop(
+                    train_losses, val_losses, config.early_stopping_window):
+                stopped = True
+                break
+        self.fits += 1
+        return training.TrainReport(
+            epochs=len(train_losses), train_loss=train_losses[-1], val_loss=val_losses[-1],
+            stopped_early=stopped, seconds=time.perf_counter() - started,
+            n_train=len(train_idx), n_val=len(val_idx), train_losses=tuple(train_losses),
+            val_losses=tuple(val_losses), device=str(self.device),
+            dtype='float32' if dtype is None else str(dtype).replace('torch.', ''),
+            epoch_seconds=tuple(epoch_seconds))
+
+    def _train_epoch(self, inputs, images, order, dtype):
+        self.encoder.train()
+        self.decoder.train()
+        total = torch.zeros((), device=self.device)
+        for idx in training.batches(order, self.config.batch_size):
+            with torch.autocast(self.device.type, dtype=dtype or torch.bfloat16,
+                                enabled=dtype is not None):
+                loss, _ = self._losses(inputs[idx], images[idx], sample=True)
+            self.optimizer.zero_grad(set_to_none=True)
+            loss.mean().backward()
+            self.optimizer.step()
+            total += loss.detach().sum()
+        return float(total) / len(order)
+
+    @torch.no_grad()
+    def _validation_error(self, inputs, images, val_idx, dtype):
+        if len(val_idx) == 0:
+            return float('nan')
+        self.encoder.eval()
+        self.decoder.eval()
+        total = torch.zeros((), device=self.device)
+        for idx in training.batches(val_idx, self.config.inference_chunk):
+            with torch.autocast(self.device.type, dtype=dtype or torch.bfloat16,
+                                enabled=dtype is not None):
+                _, error = self._losses(inputs[idx], images[idx], sample=False)
+            total += error.sum()
+        return float(total) / len(val_idx)
+
+    # --- inference ------------------------------------------------------------------
+    @torch.no_grad()
+    def _run(self, controllers, observations, decode):
+        controllers, observations = self._check(controllers, observations,
+                                                not self.uses_controllers)
+        source = controllers if self.uses_controllers else observations
+        self.encoder.eval()
+        self.decoder.eval()
+        outputs = []
+        for start in range(0, len(source), self.config.inference_chunk):
+            chunk = source[start:start + self.config.inference_chunk]
+            inputs = (torch.as_tensor(chunk, device=self.device) if self.uses_controllers
+                      else self._images(chunk))
+            z, _ = self._latent(inputs, sample=False)
+            outputs.append((self.decoder(z)[:, 0] if decode else z).float().cpu())
+        if not outputs:
+            shape = (0,) + (paper.OBSERVATION_SHAPE if decode else (architectures.LATENT_DIM,))
+            return np.zeros(shape, np.float32)
+        return torch.cat(outputs).numpy()
+
+    def encode(self, controllers, observations):
+        """
+        Return the BDs, (N, 2) float32: E(x) for the AE, E(a) for RAED (KL: the mean).
+
+        Deterministic: eval mode, float32, fixed chunks of ``inference_chunk``.
+        """
+        return self._run(controllers, observations, decode=False)
+
+    def predict(self, controllers, observations):
+        """Return D(E(.)), (N, 40, 40) float32 in [0, 1]: reconstructions or predictions."""
+        return self._run(controllers, observations, decode=True)
+
+    # --- persistence ----------------------------------------------------------------
+    def state_dict(self):
+        """Return weights, Adam state, RNG states and identity, for checkpoints."""
+        return {
+            'format': FORMAT,
+            'method': self.method,
+            'scenario': self.scenario,
+            'seed': self.seed,
+            'architecture': dataclasses.asdict(self.architecture),
+            'config': dataclasses.asdict(self.config),
+            'fits': self.fits,
+            'encoder': _cpu(self.encoder.state_dict()),
+            'decoder': _cpu(self.decoder.state_dict()),
+            # A snapshot: later training must not change a checkpoint taken now.
+            'optimizer': _snapshot(self.optimizer.state_dict()),
+            'rng': self._rng.bit_generator.state,
+            'noise_rng': self._noise.get_state().clone(),
+        }
+
+    def load_state_dict(self, state):
+        """Restore :meth:`state_dict`; another method, scenario or architecture is an error."""
+        if not isinstance(state, dict) or state.get('format') != FORMAT:
+            raise ValueError(f'state: not a raed_ros representation (format {FORMAT!r})')
+        for key in ('method', 'scenario'):
+            if state[key] != getattr(self, key):
+                raise ValueError(f'state: {key} is {state[key]!r} but this representation '
+                                 f'is {getattr(self, key)!r}')
+        if _plain(state['architecture']) != _plain(dataclasses.asdict(self.architecture)):
+            raise ValueError(f'state: saved architecture {state["architecture"]} differs from '
+                             f'the {self.scenario} table {dataclasses.asdict(self.architecture)}')
+        try:
+            self.encoder.load_state_dict(state['encoder'])
+            self.decoder.load_state_dict(state['decoder'])
+            self.optimizer.load_state_dict(state['optimizer'])
+        except (RuntimeError, KeyError, ValueError) as error:
+            raise ValueError(f'state: weights do not fit the {self.method} network: '
+                             f'{error}') from error
+        self.fits = int(state['fits'])
+        self._rng.bit_generator.state = state['rng']
+        self._noise.set_state(state['noise_rng'])
+
+    def save(self, path):
+        """Write :meth:`state_dict` to ``path`` atomically (temp file + rename)."""
+        path = pathlib.Path(path)
+        tmp = path.with_name(path.name + '.tmp')
+        torch.save(self.state_dict(), tmp)
+        os.replace(tmp, path)
+
+    @classmethod
+    def load(cls, path, device=None):
+        """Read a file written by :meth:`save`; ``device`` overrides the saved setting."""
+        state = torch.load(path, map_location='cpu', weights_only=True)
+        if not isinstance(state, dict) or state.get('format') != FORMAT:
+            raise ValueError(f'{path}: not a raed_ros representation file')
+        values = dict(state['config'])
+        values['adam_betas'] = tuple(values['adam_betas'])
+        if device is not None:
+            values['device'] = device
+        rep = cls(state['method'], state['scenario'], TrainingConfig(**values), state['seed'])
+        rep.load_state_dict(state)
+        return rep
+
+
+def make_representation(method, scenario='air_hockey', config=None, seed=0):
+    """Return an untrained :class:`Representation` of ``method`` for ``scenario``."""
+    return Representation(method, scenario, config=config, seed=seed)
+
+
+def _as_array(name, value, ndim):
+    if value is None:
+        raise ValueError(f'{name}: required')
+    try:
+        array = np.asarray(value, dtype=np.float32)
+    except (TypeError, ValueError) as error:
+        raise ValueError(f'{name}: not numeric: {error}') from error
+    if array.ndim != ndim:
+        raise ValueError(f'{name}: expected {ndim} dimensions, got shape {array.shape}')
+    if not np.isfinite(array).all():
+        raise ValueError(f'{name}: contains NaN or infinite values')
+    return np.ascontiguousarray(array)
+
+
+def _cpu(state):
+    return {key: value.detach().cpu().contiguous() for key, value in state.items()}
+
+
+def _snapshot(value):
+    """Copy every tensor of a nested state to the CPU, so the state shares no memory."""
+    if isinstance(value, torch.Tensor):
+        return value.detach().to('cpu', copy=True)
+    if isinstance(value, dict):
+        return {k: _snapshot(v) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_snapshot(v) for v in value]
+    return value
+
+
+def _plain(value):
+    """Tuples and lists compare equal after a save / load round trip."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
