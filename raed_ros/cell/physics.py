@@ -1,0 +1,298 @@
+"""
+One episode's world, built straight on Chipmunk (pymunk's C library) through cffi.
+
+Why cffi rather than pymunk's classes: building the scene through pymunk's
+Python wrappers costs ~0.7 ms, a quarter of a whole episode; the same calls on
+``pymunk.cp`` cost a few microseconds. Every episode gets a fresh space, so no
+contact cache, warm-start impulse or spatial-index history carries over from
+another episode: an outcome depends on (scenario, config, controller,
+distraction) only.
+
+Choices that make Chipmunk behave like the paper's Box2D (Table 5):
+
+* Servo: Box2D's revolute motor with ``motorSpeed = gain x angle error`` and
+  ``maxMotorTorque = 1`` is exactly a Chipmunk gear joint (ratio 1, phase =
+  target angle, ``max_force = 1``): its bias velocity is
+  ``(1 - error_bias ** dt) / dt x error``, so ``error_bias = (1 - gain dt) ** (1 / dt)``
+  gives ``gain x error``, and its impulse is clamped to ``max torque x dt`` both
+  ways like Box2D's motor. It runs inside Chipmunk: no Python per step.
+* Linear damping 1.8 (Table 5, "Scenario 2 Linear Damping"): Box2D scales a
+  body's velocity by ``1 / (1 + c dt)`` each step. Chipmunk has no per-body
+  damping, so two zero-stiffness damped springs per object (x and y axes,
+  anchored 1000 units away so their axes stay put) scale the velocity by
+  ``exp(-damping dt / m)`` per step; ``damping = m ln(1 + c dt) / dt`` makes that
+  Box2D's factor exactly.
+* Materials: Chipmunk multiplies the two shapes' friction and elasticity where
+  Box2D takes ``sqrt(f1 f2)`` and ``max(e1, e2)``. Every pair that can touch
+  (arm-object, object-object, object-wall) is 0.8 / 0.8 in Box2D, so every
+  shape gets ``sqrt(0.8)`` for both.
+* Bounce at any speed: Box2D was patched to ``b2_velocityThreshold = 0``
+  (Appendix C); Chipmunk applies restitution at every speed already.
+"""
+
+import math
+
+import numpy as np
+import pymunk
+import pymunk.batch
+
+from raed_ros import paper
+from raed_ros.cell.scenarios import joint_targets, object_mass, scenario_spec
+
+cp = pymunk.cp
+ffi = pymunk.ffi
+
+# Per-shape values whose Chipmunk product is the paper's pairwise 0.8 (Table 5,
+# "Arm Friction", "Table Wall Friction", "Environment Object Friction/Restitution").
+SHAPE_FRICTION = math.sqrt(paper.OBJECT_FRICTION)
+SHAPE_ELASTICITY = math.sqrt(paper.OBJECT_RESTITUTION)
+# Walls are boxes this thick outside the table, so no fast puck tunnels out.
+WALL_THICKNESS = 1.0
+# Anchor distance of the damping springs: over a 5-unit move the spring axis
+# turns by < 0.005 rad, so the damping stays along x and y.
+DAMPER_REACH = 1000.0
+ARM_GROUP = 1
+# "Settled" (see World.settled): every joint within this of its target (rad)
+# and turning slower than SETTLED_SPIN (rad/s), every object at exact rest and
+# at least SETTLED_CLEARANCE (table units) from every link. Then the arm's
+# remaining motion (< 1.5 x 4 x 1e-5 units) can never reach an object, so the
+# rest of the episode changes no object position: not one bit.
+SETTLED_ERROR = 1e-5
+SETTLED_SPIN = 1e-4
+SETTLED_CLEARANCE = 0.01
+ALL_CATEGORIES = 0xFFFFFFFF
+_POSITIONS = pymunk.batch.BodyFields.POSITION.value
+_GET_BODIES = ffi.addressof(cp, 'pmSpaceBodyGetIteratorFuncBatched')
+
+
+def servo_error_bias(gain, dt):
+    """Return Chipmunk's error_bias that makes a gear joint's bias speed gain x error."""
+    return (1.0 - gain * dt) ** (1.0 / dt)
+
+
+def box2d_damping(mass, linear_damping, dt):
+    """Return the damped-spring damping that scales velocity by 1 / (1 + c dt) per step."""
+    return mass * math.log(1.0 + linear_damping * dt) / dt
+
+
+class World:
+    """
+    The cell for one episode; call :meth:`close` (or use ``with``) to free it.
+
+    Bodies: ``links`` (the four arm segments, base first), ``objects`` (objects of
+    interest, then the random puck of an air-hockey distraction).
+    """
+
+    def __init__(self, scenario, config, distraction=None):
+        """Build table, arm and objects; apply ``distraction`` as the initial condition."""
+        self.spec = scenario_spec(scenario)
+        self.config = config
+        self._bodies, self._shapes, self._constraints = [], [], []
+        self.space = cp.cpSpaceNew()
+        cp.cpSpaceSetGravity(self.space, paper.GRAVITY)
+        cp.cpSpaceSetIterations(self.space, config.solver_iterations)
+        cp.cpSpaceSetCollisionSlop(self.space, config.collision_slop)
+        self.static = cp.cpSpaceGetStaticBody(self.space)
+        self._add_walls()
+        self.links, self.servos = self._add_arm()
+        self.targets = [0.0] * len(self.servos)
+        self.objects = [self._add_object(start) for start in self.spec.object_starts]
+        if scenario == 'object_arrangement':
+            for body in self.objects:
+                self._add_damping(body, paper.ARRANGEMENT_LINEAR_DAMPING)
+        if distraction is not None:
+            self._apply(distraction)
+        self._recording = None
+
+    # --- building ---------------------------------------------------------
+    def _shape(self, shape, group=0):
+        cp.cpShapeSetFriction(shape, SHAPE_FRICTION)
+        cp.cpShapeSetElasticity(shape, SHAPE_ELASTICITY)
+        if group:
+            cp.cpShapeSetFilter(shape, (group, ALL_CATEGORIES, ALL_CATEGORIES))
+        cp.cpSpaceAddShape(self.space, shape)
+        self._shapes.append(shape)
+
+    def _constraint(self, constraint):
+        cp.cpSpaceAddConstraint(self.space, constraint)
+        self._constraints.append(constraint)
+        return constraint
+
+    def _add_walls(self):
+        width, height = paper.TABLE_SIZE
+        t = WALL_THICKNESS
+        for box in ((-t, -t, width + t, 0.0), (-t, height, width + t, height + t),
+                    (-t, 0.0, 0.0, height), (width, 0.0, width + t, height)):
+            self._shape(cp.cpBoxShapeNew2(self.static, box, 0.0))
+
+    def _add_arm(self):
+        group = 0 if self.config.arm_self_collision else ARM_GROUP
+        base_x, base_y = paper.ARM_BASE_POSITION
+        half_w, half_h = paper.ROBOT_BASE_HALF_SIZE
+        self._shape(cp.cpBoxShapeNew2(
+            self.static, (base_x - half_w, base_y - half_h, base_x + half_w, base_y + half_h),
+            0.0), group)
+        length, thickness = (2 * h for h in paper.ARM_SEGMENT_HALF_SIZE)
+        error_bias = servo_error_bias(self.config.servo_gain, self.config.dt)
+        links, servos, self.link_shapes = [], [], []
+        parent, joint_x = self.static, base_x
+        for density in paper.ARM_SEGMENT_DENSITIES:
+            mass = density * length * thickness
+            body = cp.cpBodyNew(mass, cp.cpMomentForBox(mass, length, thickness))
+            cp.cpBodySetPosition(body, (joint_x + length / 2, base_y))
+            cp.cpSpaceAddBody(self.space, body)
+            self._bodies.append(body)
+            self._shape(cp.cpBoxShapeNew(body, length, thickness, 0.0), group)
+            self.link_shapes.append(self._shapes[-1])
+            pivot = self._constraint(cp.cpPivotJointNew(parent, body, (joint_x, base_y)))
+            cp.cpConstraintSetCollideBodies(pivot, False)
+            self._constraint(cp.cpRotaryLimitJointNew(
+                parent, body, -paper.JOINT_LIMIT, paper.JOINT_LIMIT))
+            servo = self._constraint(cp.cpGearJointNew(parent, body, 0.0, 1.0))
+            cp.cpConstraintSetMaxForce(servo, paper.SERVO_MAX_MOTOR_TORQUE)
+            cp.cpConstraintSetErrorBias(servo, error_bias)
+            links.append(body)
+            servos.append(servo)
+            parent, joint_x = body, joint_x + length
+        return links, servos
+
+    def _add_object(self, position, velocity=(0.0, 0.0)):
+        mass = object_mass(self.spec)
+        radius = paper.OBJECT_RADIUS
+        body = cp.cpBodyNew(mass, cp.cpMomentForCircle(mass, 0.0, radius, (0.0, 0.0)))
+        cp.cpBodySetPosition(body, tuple(position))
+        cp.cpBodySetVelocity(body, tuple(velocity))
+        cp.cpSpaceAddBody(self.space, body)
+        self._bodies.append(body)
+        self._shape(cp.cpCircleShapeNew(body, radius, (0.0, 0.0)))
+        return body
+
+    def _add_damping(self, body, linear_damping):
+        damping = box2d_damping(cp.cpBodyGetMass(body), linear_damping, self.config.dt)
+        position = cp.cpBodyGetPosition(body)
+        x, y = position.x, position.y
+        for anchor in ((x - DAMPER_REACH, y), (x, y - DAMPER_REACH)):
+            self._constraint(cp.cpDampedSpringNew(
+                self.static, body, anchor, (0.0, 0.0), DAMPER_REACH, 0.0, damping))
+
+    def _apply(self, distraction):
+        if distraction.kind == 'force':
+            cp.cpBodySetVelocity(self.objects[distraction.object_index],
+                                 tuple(distraction.velocity))
+        else:
+            self.objects.append(self._add_object(distraction.position, distraction.velocity))
+
+    # --- running ----------------------------------------------------------
+    def set_targets(self, controller_stage):
+        """Set the four servo targets from controller values in [0, 1]."""
+        self.targets = joint_targets(controller_stage)
+        for servo, angle in zip(self.servos, self.targets):
+            cp.cpGearJointSetPhase(servo, angle)
+
+    def settled(self):
+        """
+        Return True when nothing can move any object again until the targets change.
+
+        True only if every object is at exact rest (zero velocity: untouched and
+        undistracted), every joint has settled on its target and no link is near
+        an object. Stepping on would then leave every object where it is, so a
+        caller may stop early without changing the outcome.
+        """
+        for body in self.objects:
+            velocity = cp.cpBodyGetVelocity(body)
+            if velocity.x != 0.0 or velocity.y != 0.0 or cp.cpBodyGetAngularVelocity(body):
+                return False
+        for body, angle, target in zip(self.links, self.joint_angles(), self.targets):
+            if abs(angle - target) > SETTLED_ERROR \
+                    or abs(cp.cpBodyGetAngularVelocity(body)) > SETTLED_SPIN:
+                return False
+        reach = paper.OBJECT_RADIUS + SETTLED_CLEARANCE
+        for body in self.objects:
+            centre = cp.cpBodyGetPosition(body)
+            for shape in self.link_shapes:
+                if cp.cpShapePointQuery(shape, centre, ffi.NULL) < reach:
+                    return False
+        return True
+
+    def step(self, steps=1):
+        """Advance ``steps`` physics steps; each is one C call, no Python physics."""
+        step, space, dt = cp.cpSpaceStep, self.space, self.config.dt
+        for _ in range(steps):
+            step(space, dt)
+
+    def step_recording(self, steps):
+        """
+        Advance ``steps`` steps and return every dynamic body's position after each.
+
+        Returns (steps, n_bodies, 2) float64, bodies in :meth:`bodies` order. One
+        C call per step copies all positions, cheaper than one call per body.
+        """
+        array = cp.pmFloatArrayNew(0)
+        data = ffi.new('pmBatchedData *')
+        data.fields = _POSITIONS
+        data.floatArray = array
+        step, each, space, dt = cp.cpSpaceStep, cp.cpSpaceEachBody, self.space, self.config.dt
+        try:
+            for _ in range(steps):
+                step(space, dt)
+                each(space, _GET_BODIES, data)
+            flat = np.frombuffer(ffi.buffer(array.arr, 8 * array.num), dtype=np.float64).copy()
+        finally:
+            cp.pmFloatArrayFree(array)
+        return flat.reshape(steps, len(self._bodies), 2)
+
+    # --- reading ----------------------------------------------------------
+    def bodies(self):
+        """All dynamic bodies: the four links, then the objects."""
+        return list(self._bodies)
+
+    def position(self, body):
+        """Return a body's position as (x, y)."""
+        p = cp.cpBodyGetPosition(body)
+        return (p.x, p.y)
+
+    def angle(self, body):
+        """Return a body's angle in radians (unwrapped)."""
+        return cp.cpBodyGetAngle(body)
+
+    def joint_angles(self):
+        """Return the four joint angles (child minus parent body angle)."""
+        angles, parent = [], 0.0
+        for body in self.links:
+            angle = cp.cpBodyGetAngle(body)
+            angles.append(angle - parent)
+            parent = angle
+        return angles
+
+    def link_poses(self):
+        """Return (x, y, angle) of each arm segment's centre, for drawing."""
+        return [self.position(b) + (self.angle(b),) for b in self.links]
+
+    def object_positions(self):
+        """Return (n, 2) positions of every object (objects of interest first)."""
+        return np.array([self.position(b) for b in self.objects])
+
+    def close(self):
+        """Free the space and everything in it; the world is unusable afterwards."""
+        if self.space is None:
+            return
+        cp.cpSpaceFree(self.space)
+        for constraint in self._constraints:
+            cp.cpConstraintFree(constraint)
+        for shape in self._shapes:
+            cp.cpShapeFree(shape)
+        for body in self._bodies:
+            cp.cpBodyFree(body)
+        self.space = None
+
+    def __enter__(self):
+        """Return the world; it is freed on exit."""
+        return self
+
+    def __exit__(self, *exc):
+        """Free the world."""
+        self.close()
+
+    def __del__(self):
+        """Free the world if its owner forgot to."""
+        self.close()

@@ -1,0 +1,146 @@
+"""
+Batched evaluation of many controllers on worker processes.
+
+Each episode builds its own world, so splitting a batch into chunks, the
+chunk order and the number of workers never change an outcome; the batch only
+decides which process runs which episode. ``workers`` 0 or 1 runs in this
+process with no pool.
+"""
+
+import multiprocessing
+import os
+import weakref
+
+import numpy as np
+
+from raed_ros.cell.config import CellConfig
+from raed_ros.cell.distraction import validate_distraction
+from raed_ros.cell.episode import Episode, GroundTruth, run_validated
+from raed_ros.cell.scenarios import scenario_spec, validate_controllers
+
+# Chunks per worker and batch: enough to balance uneven episode costs (a
+# struck puck costs more than an untouched one), few enough to keep the
+# per-chunk messaging negligible.
+CHUNKS_PER_WORKER = 4
+
+
+def usable_cores():
+    """Return the number of CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return os.cpu_count() or 1
+
+
+def _pack(episodes):
+    """Stack a chunk's results into arrays: one message instead of many small objects."""
+    truths = [e.ground_truth for e in episodes]
+    trajectories = None
+    if truths and truths[0].trajectory is not None:
+        trajectories = np.stack([t.trajectory for t in truths])
+    return (np.stack([e.observation for e in episodes]),
+            np.stack([t.final_positions for t in truths]),
+            np.stack([t.moved for t in truths]), trajectories)
+
+
+def _unpack(packed, distractions):
+    observations, finals, moved, trajectories = packed
+    return [Episode(observation=observations[i], ground_truth=GroundTruth(
+        final_positions=finals[i], moved=moved[i], distraction=distractions[i],
+        trajectory=None if trajectories is None else trajectories[i]))
+        for i in range(len(distractions))]
+
+
+def run_chunk(scenario, config, controllers, distractions):
+    """Run validated episodes one after the other and pack the results (worker entry)."""
+    return _pack([run_validated(scenario, c, d, config)
+                  for c, d in zip(controllers, distractions)])
+
+
+def _run_chunk_args(args):
+    return run_chunk(*args)
+
+
+def _shutdown(pool):
+    pool.terminate()
+    pool.join()
+
+
+class Simulator:
+    """
+    Evaluate batches of controllers of one scenario, in parallel when workers > 1.
+
+    Use as a context manager (or call :meth:`close`) so the workers always stop.
+    """
+
+    def __init__(self, scenario, config=None, workers=None):
+        """Validate the set-up and start the workers (they boot in the background)."""
+        self.spec = scenario_spec(scenario)
+        self.scenario = scenario
+        self.config = CellConfig() if config is None else config
+        if not isinstance(self.config, CellConfig):
+            raise ValueError(f'config: expected a CellConfig, got {type(config).__name__}')
+        if workers is None:
+            workers = usable_cores()
+        if isinstance(workers, bool) or not isinstance(workers, int) or workers < 0:
+            raise ValueError(f'workers: must be None or an integer >= 0, got {workers!r}')
+        self.workers = workers
+        self._pool = None
+        self._finalizer = None
+        self._closed = False
+        if workers > 1:
+            # spawn, not fork: the caller may hold torch / ROS threads that a
+            # forked child would inherit in a locked state.
+            context = multiprocessing.get_context('spawn')
+            self._pool = context.Pool(workers)
+            self._finalizer = weakref.finalize(self, _shutdown, self._pool)
+
+    def evaluate(self, controllers, distractions=None):
+        """
+        Run one episode per controller; return a list of :class:`Episode` in input order.
+
+        ``controllers`` is (N, D) in [0, 1]; ``distractions`` a list of N
+        Distraction-or-None (None: no distraction anywhere).
+        """
+        if self._closed:
+            raise ValueError('simulator: closed; create a new Simulator')
+        array = validate_controllers(self.scenario, controllers)
+        count = len(array)
+        if distractions is None:
+            distractions = [None] * count
+        distractions = list(distractions)
+        if len(distractions) != count:
+            raise ValueError(f'distractions: expected {count} entries (one per controller), '
+                             f'got {len(distractions)}')
+        for i, distraction in enumerate(distractions):
+            validate_distraction(self.scenario, distraction, field=f'distractions[{i}]')
+        if count == 0:
+            return []
+        if self._pool is None:
+            return _unpack(run_chunk(self.scenario, self.config, array, distractions),
+                           distractions)
+        chunks = min(count, self.workers * CHUNKS_PER_WORKER)
+        bounds = np.linspace(0, count, chunks + 1).astype(int)
+        jobs = [(self.scenario, self.config, array[a:b], distractions[a:b])
+                for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
+        episodes = []
+        for (_, _, _, chunk_distractions), packed in zip(
+                jobs, self._pool.imap(_run_chunk_args, jobs)):
+            episodes.extend(_unpack(packed, chunk_distractions))
+        return episodes
+
+    def close(self):
+        """Stop the workers; safe to call twice."""
+        if self._finalizer is not None:
+            self._finalizer()
+            self._finalizer = None
+        self._pool = None
+        self._closed = True
+
+    def __enter__(self):
+        """Return the simulator; its workers stop on exit."""
+        return self
+
+    def __exit__(self, *exc):
+        """Stop the workers."""
+        self.close()
