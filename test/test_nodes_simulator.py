@@ -7,10 +7,11 @@ import pytest
 from raed_ros.cell import Distraction, draw_distraction, GroundTruth, Simulator
 from raed_ros.nodes import convert, qos, topics
 from sensor_msgs.msg import Image, JointState
-from test_nodes_harness import node_command, ros_world  # noqa: F401 (fixture)
+from test_nodes_harness import node_command
 from visualization_msgs.msg import MarkerArray
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytest_plugins = ['test_nodes_harness']   # the ros_world fixture
 
 SCENARIO = 'air_hockey'
 SEED = 3

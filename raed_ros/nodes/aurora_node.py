@@ -12,7 +12,6 @@ SIGINT / SIGTERM: it stops between messages, writes a checkpoint and exits 0;
 """
 
 import sys
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from raed_ros.nodes import convert, episode_client, qos, runtime, topics
@@ -60,63 +59,83 @@ class AuroraNode(Node):
         self.diagnostics.publish(convert.metrics_to_diagnostics(values, stamp))
 
 
-def log_report(logger, report, sim_s):
+class _Stopped(Exception):
+    """A stop request arrived while a batch was out; the batch stays pending."""
+
+
+def log_report(logger, report):
     """Log one line of progress and every result the core rejected."""
     for episode_id, reason in report.rejected:
         logger.warning(f'episode {episode_id} rejected: {reason}')
-    if report.missing:
-        logger.warning(f'{len(report.missing)} episode(s) of iteration {report.iteration} '
-                       'never came back')
-    trained = ' trained' if report.trained else ''
+    trained = ', trained' if report.trained else ''
     logger.info(f'iteration {report.iteration}: collection {report.collection_size}, '
-                f'added {report.added}, L {report.threshold:.4g}, sim {sim_s:.2f} s{trained}')
+                f'added {report.added}, L {report.threshold:.4g}{trained}')
 
 
-def drive(node, recorder, stop):
+def graph_evaluator(client, stop):
+    """Return ``evaluate(batch)`` for the runner: the batch's results, in batch order."""
+    def evaluate(batch):
+        ids, observations, truths = client.evaluate(batch.episode_ids, batch.controllers)
+        if stop:
+            raise _Stopped()
+        results = dict(zip(ids, zip(observations, truths)))
+        # An episode that never came back is told as None: the core rejects it
+        # with a reason and the iteration goes on with the others.
+        ordered = [results.get(int(e), (None, None)) for e in batch.episode_ids]
+        return [o for o, _ in ordered], [t for _, t in ordered]
+    return evaluate
+
+
+def drive(node, recorder, search, stop):
     """Run iterations until the budget is spent or a stop is requested; return status."""
+    from raed_ros.aurora.runner import run_iteration
     logger = node.get_logger()
-    search = recorder.search
     if not node.client.wait_for_graph():
         if stop:
             return 0
         logger.error(f'the graph did not come up within {node.params["graph_wait_s"]} s '
                      '(is simulator_node running?)')
         return 1
-    logger.info(f'graph ready; iteration {search.iteration} of {search.iterations}')
+    logger.info(f'graph ready; starting after iteration {search.iteration} of '
+                f'{search.iterations}')
+    evaluate = graph_evaluator(node.client, stop)
     while not search.done and not stop:
-        batch = search.ask()
-        tick = time.perf_counter()
-        ids, observations, truths = node.client.evaluate(batch.episode_ids, batch.controllers)
-        sim_s = time.perf_counter() - tick
-        if stop and len(ids) < len(batch.episode_ids):
-            break   # the batch stays pending in the checkpoint and is asked again on resume
-        report = search.tell(ids, observations, truths)
-        metrics = recorder.record(report, sim_s=sim_s)
-        log_report(logger, report, sim_s)
-        node.publish_state(search, report, metrics)
+        try:
+            report = run_iteration(search, recorder, evaluate)
+        except _Stopped:
+            break
+        log_report(logger, report)
+        node.publish_state(search, report, recorder.last_metrics)
     return 0
 
 
 def main(args=None):
     """Run the AURORA node; exit 0 when the run is complete or stopped cleanly."""
-    from raed_ros.aurora.runner import RunRecorder
+    from raed_ros.aurora import runner
     stop, executor = runtime.start(args)
     node = AuroraNode(executor, stop)
     executor.add_node(node)
-    status = 1
-    recorder = None
+    logger = node.get_logger()
+    recorder = runner.RunRecorder(node.params['out_dir'], node.run)
     try:
-        recorder = RunRecorder(node.params['out_dir'], node.run, resume=node.params['resume'])
-        status = drive(node, recorder, stop)
+        search = runner._start_or_resume(node.run, recorder, node.params['resume'])
+        if search.done and recorder.path('summary').is_file():
+            logger.info(f'{recorder.out_dir} holds a finished run; nothing to do')
+            return 0
+        status = drive(node, recorder, search, stop)
         if stop:
-            node.get_logger().info(f'{stop.signal_name or "stop"}: writing a checkpoint')
-            recorder.checkpoint()
+            logger.info(f'{stop.signal_name or "stop"}: writing a checkpoint')
+            recorder.checkpoint(search)
         elif status == 0:
-            summary = recorder.finish()
-            node.get_logger().info(f'run complete: {summary}')
+            summary = recorder.finish(search)
+            logger.info(f'run complete: {summary}')
+        return status
+    except ValueError as error:
+        logger.error(str(error))
+        return 2
     finally:
+        recorder.close()
         runtime.finish(node, executor)
-    return status
 
 
 if __name__ == '__main__':
