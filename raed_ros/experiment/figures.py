@@ -91,9 +91,9 @@ def no_move_figure(rows, path, suffix=''):
     for axes, (key, title) in zip(axes_list[0], panels):
         _band_plot(axes, rows, key + suffix, scale=100.0)
         axes.set_ylabel('no-move controllers (% of collection)')
-        axes.set_title(f'{TITLES[scenario]}: {title}{_suffix_title(suffix)}', fontsize=9)
+        axes.set_title(f'{TITLES[scenario]}: {title}{_suffix_title(suffix)}\n'
+                       f'{_reps_note(rows)}', fontsize=9)
         axes.legend(fontsize=8)
-    figure.suptitle(_reps_note(rows), fontsize=8)
     return _save(figure, path)
 
 
@@ -154,7 +154,9 @@ def behaviour_figure(rows, runs_folder, path, methods=('ae', 'raed')):
             axes.legend(fontsize=7, markerscale=3, loc='lower left')
         else:
             trajectories, _ = _collection(run_dir, 'trajectories')
-            lines = LineCollection(trajectories, colors=COLOURS[method], alpha=0.05, lw=0.6)
+            # Faint enough that 8000 lines show where they crowd, visible when there are few.
+            alpha = float(np.clip(30.0 / max(1, len(trajectories)), 0.03, 0.6))
+            lines = LineCollection(trajectories, colors=COLOURS[method], alpha=alpha, lw=0.6)
             axes.add_collection(lines)
             axes.plot(*paper.PUCK_START, marker='x', color='black', ms=8)
     what = 'object final positions' if scenario == 'object_arrangement' else 'puck trajectories'

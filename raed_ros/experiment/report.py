@@ -78,16 +78,17 @@ def cells_table(rows):
     return '\n'.join(lines)
 
 
-def estimate_table(rows, jobs, iterations=None):
+def estimate_table(rows, jobs, iterations=None, overhead_s=0.0):
     """
     Return the cost of the full sweep (5 levels x 5 reps) at the measured speed.
 
-    Per method, the mean wall time per run, scaled linearly to ``iterations``
-    when given (a lower bound: later iterations train on a larger collection),
-    times 25 runs, divided by the ``jobs`` runs that share the machine (the
-    measured wall times already include that sharing).
+    Per method, the mean wall time per iteration times the iterations (the
+    measured ones, or ``iterations``: a linear scaling, a lower bound since
+    later iterations train on a larger collection), plus ``overhead_s`` per run
+    (process start and finish), times 25 runs, divided by the ``jobs`` runs
+    that share the machine (the measured wall times already include sharing).
     """
-    lines = ['| method | measured runs | mean wall per run | iterations | '
+    lines = ['| method | measured runs | wall per run | iterations | '
              f'full sweep ({FULL_LEVELS} levels x {FULL_REPS} reps, {jobs} jobs) |',
              '| --- | --- | --- | --- | --- |']
     total = 0.0
@@ -95,7 +96,7 @@ def estimate_table(rows, jobs, iterations=None):
         chosen = [r for r in rows if r['method'] == method]
         per_iteration = np.mean([r['wall_s'] / max(1, r['iterations']) for r in chosen])
         planned = iterations or int(np.median([r['iterations'] for r in chosen]))
-        per_run = per_iteration * planned
+        per_run = per_iteration * planned + overhead_s
         sweep = per_run * FULL_LEVELS * FULL_REPS / jobs
         total += sweep
         lines.append(f'| {figures.LABELS[method]} | {len(chosen)} | '
@@ -104,7 +105,8 @@ def estimate_table(rows, jobs, iterations=None):
     return '\n'.join(lines)
 
 
-def markdown(rows, figure_links, command=None, session_wall_s=None, jobs=1, iterations=None):
+def markdown(rows, figure_links, command=None, session_wall_s=None, jobs=1, iterations=None,
+             overhead_s=0.0):
     """Return the full generated report of one scenario's sweep."""
     scenario = rows[0]['scenario']
     parts = [f'### {figures.TITLES[scenario]}: measured']
@@ -116,8 +118,9 @@ def markdown(rows, figure_links, command=None, session_wall_s=None, jobs=1, iter
     parts += ['Numbers stated in Sec. 4.4:', paper_table(rows),
               'Every (method, p), median [q1, q3] over repetitions (metrics on the '
               'distraction-free re-evaluation unless marked "as happened"):', cells_table(rows),
-              'Cost of the full sweep at the measured speed:',
-              estimate_table(rows, jobs, iterations)]
+              f'Cost of the full sweep at the measured speed (run wall time plus '
+              f'{overhead_s:.1f} s measured process start / finish per run):',
+              estimate_table(rows, jobs, iterations, overhead_s)]
     parts += [f'![{name}]({link})' for name, link in figure_links]
     return '\n\n'.join(parts) + '\n'
 

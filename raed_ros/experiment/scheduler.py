@@ -62,18 +62,50 @@ def _raise_stop(signum, frame):
     raise _Stop(signal.Signals(signum).name)
 
 
+def usable_cores():
+    """Return the CPU cores this process may run on, sorted."""
+    try:
+        return sorted(os.sched_getaffinity(0))
+    except AttributeError:  # not Linux
+        return list(range(os.cpu_count() or 1))
+
+
+def core_groups(parallel, threads):
+    """
+    Split the usable cores into ``parallel`` disjoint groups of ``threads``.
+
+    Returns None when there are too few cores to give every run its own. A run
+    pinned to its group sees only those cores, so its Simulator starts one
+    worker per core of the group and jobs x threads never exceeds the machine.
+    """
+    cores = usable_cores()
+    if parallel * threads > len(cores):
+        return None
+    return [cores[i * threads:(i + 1) * threads] for i in range(parallel)]
+
+
+def _pinned_to(cores):
+    if cores is None:
+        return None
+    return lambda: os.sched_setaffinity(0, cores)
+
+
 def run_tasks(tasks, parallel, progress=None, done_runs=0, done_iterations=0,
-              total_runs=None):
+              total_runs=None, groups=None):
     """
     Run ``tasks`` with at most ``parallel`` at a time; return their outcomes by name.
 
     ``done_runs`` / ``done_iterations`` count work finished before (skipped runs),
-    so the bar covers the whole sweep. On SIGINT or SIGTERM every child gets
-    SIGTERM (runs checkpoint on it), then SIGKILL after STOP_GRACE_S, and
-    KeyboardInterrupt is raised.
+    so the bar covers the whole sweep. ``groups`` (see :func:`core_groups`) pins
+    each running task to a free group of cores. On SIGINT or SIGTERM every
+    child gets SIGTERM (runs checkpoint on it), then SIGKILL after
+    STOP_GRACE_S, and KeyboardInterrupt is raised.
     """
     if parallel < 1:
         raise ValueError(f'--jobs: must be at least 1, got {parallel}')
+    if groups is not None and len(groups) < parallel:
+        raise ValueError(f'{len(groups)} core groups for {parallel} parallel runs')
+    free_groups = list(groups) if groups is not None else None
     total_runs = len(tasks) + done_runs if total_runs is None else total_runs
     if progress is None:
         total_iterations = done_iterations + sum(t.iterations for t in tasks)
@@ -90,17 +122,20 @@ def run_tasks(tasks, parallel, progress=None, done_runs=0, done_iterations=0,
                 task.log_path.parent.mkdir(parents=True, exist_ok=True)
                 log = open(task.log_path, 'ab')
                 env = dict(os.environ, **(task.env or {}))
+                cores = free_groups.pop(0) if free_groups is not None else None
                 # A new session: a terminal's Ctrl-C reaches the sweep only, which then
                 # stops each child in order instead of all of them at once.
                 child = subprocess.Popen(task.command, stdout=log, stderr=subprocess.STDOUT,
                                          stdin=subprocess.DEVNULL, env=env,
-                                         start_new_session=True)
-                running[task.name] = (task, child, log, time.monotonic())
-            for name, (task, child, log, started) in list(running.items()):
+                                         start_new_session=True, preexec_fn=_pinned_to(cores))
+                running[task.name] = (task, child, log, time.monotonic(), cores)
+            for name, (task, child, log, started, cores) in list(running.items()):
                 if child.poll() is None:
                     continue
                 log.close()
                 del running[name]
+                if cores is not None:
+                    free_groups.append(cores)
                 wall = time.monotonic() - started
                 outcomes[name] = Outcome(name, child.returncode, wall)
                 if child.returncode == 0:
@@ -118,13 +153,13 @@ def run_tasks(tasks, parallel, progress=None, done_runs=0, done_iterations=0,
     except _Stop as stop:
         progress.message(f'{stop}: stopping {len(running)} run(s); they checkpoint and '
                          'resume on the next call')
-        _stop_all([child for _, child, _, _ in running.values()])
+        _stop_all([entry[1] for entry in running.values()])
         raise KeyboardInterrupt from None
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        for _, child, log, _ in running.values():
-            log.close()
+        for entry in running.values():
+            entry[2].close()
     progress.close(done_runs, failed, done_iterations)
     return outcomes
 

@@ -13,6 +13,7 @@ import datetime
 import json
 import os
 import pathlib
+import re
 import shlex
 import shutil
 import sys
@@ -88,7 +89,7 @@ def _overrides(args):
 
 
 def build_tasks(args):
-    """Return (jobs, tasks to run, skipped count, skipped iterations) for the arguments."""
+    """Return (jobs, tasks to run, skipped runs, their iterations, threads per run)."""
     if not args.scenario or not args.out:
         raise ValueError('--scenario and --out are required (or --report OUT)')
     methods = plan.parse_methods(args.methods or ','.join(PAPER_METHODS[args.scenario]))
@@ -116,22 +117,28 @@ def build_tasks(args):
             continue
         resume = runs.has_checkpoint(run_dir)
         tasks.append(scheduler.Task(
-            name=job.name, command=_command(args.via, config_path, run_dir, threads, resume),
+            name=job.name,
+            command=_command(args.via, config_path, run_dir, threads, resume, job.name),
             run_dir=run_dir, log_path=out / 'logs' / f'{job.name}.log', iterations=iterations,
-            env=_thread_env(threads)))
-    return jobs, tasks, skipped, skipped_iterations
+            env=_environment(args.via, threads, out, job.name)))
+    return jobs, tasks, skipped, skipped_iterations, threads
 
 
-def _thread_env(threads):
+def _environment(via, threads, out, name):
     # Also caps the ROS nodes' torch and any BLAS the simulator workers load.
-    return {name: str(threads) for name in ('OMP_NUM_THREADS', 'MKL_NUM_THREADS',
-                                            'OPENBLAS_NUM_THREADS')}
-
-
-def _command(via, config_path, run_dir, threads, resume):
+    env = {key: str(threads) for key in ('OMP_NUM_THREADS', 'MKL_NUM_THREADS',
+                                         'OPENBLAS_NUM_THREADS')}
     if via == 'graph':
+        env['ROS_LOG_DIR'] = str((out / 'logs' / 'ros' / name).resolve())
+    return env
+
+
+def _command(via, config_path, run_dir, threads, resume, name):
+    if via == 'graph':
+        # Each run in its own namespace so parallel graphs never hear each other.
+        namespace = '/sweep_' + re.sub(r'[^A-Za-z0-9_]', '_', name)
         command = [sys.executable, '-m', 'raed_ros.cli', 'cell', '--config', str(config_path),
-                   '--out', str(run_dir)]
+                   '--out', str(run_dir), '--namespace', namespace]
         return command + (['--resume'] if resume else [])
     command = [sys.executable, '-m', 'raed_ros.experiment.worker', str(config_path),
                str(run_dir), '--threads', str(threads)]
@@ -140,7 +147,7 @@ def _command(via, config_path, run_dir, threads, resume):
 
 def run_sweep(args):
     """Plan, run what is not finished, then write summary, figures and report."""
-    jobs, tasks, skipped, skipped_iterations = build_tasks(args)
+    jobs, tasks, skipped, skipped_iterations, threads = build_tasks(args)
     out = pathlib.Path(args.out)
     if args.dry_run:
         for job in jobs:
@@ -154,14 +161,18 @@ def run_sweep(args):
     started = time.monotonic()
     session = {'argv': ['raed', 'experiment'] + sys.argv[2:] if _called_as_cli() else None,
                'started': datetime.datetime.now(datetime.timezone.utc).isoformat(),
-               'jobs': args.jobs, 'via': args.via, 'runs_started': len(tasks)}
+               'jobs': args.jobs, 'threads': threads, 'via': args.via,
+               'runs_started': len(tasks)}
     outcomes = {}
     try:
         outcomes = scheduler.run_tasks(tasks, args.jobs, done_runs=skipped,
                                        done_iterations=skipped_iterations,
-                                       total_runs=len(jobs))
+                                       total_runs=len(jobs),
+                                       groups=scheduler.core_groups(args.jobs, threads))
     finally:
         session['wall_s'] = time.monotonic() - started
+        session['runs'] = {name: {'returncode': o.returncode, 'process_wall_s': o.wall_s}
+                           for name, o in outcomes.items() if o.returncode is not None}
         _record_session(out, session)
     failed = [name for name, o in outcomes.items() if o.returncode != 0]
     write_report(out)
@@ -184,6 +195,17 @@ def _record_session(out, session):
     path.write_text(json.dumps(record, indent=2) + '\n')
 
 
+def _process_overhead(rows, sessions):
+    # A run's process lives longer than its own wall_s (imports, simulator start-up,
+    # final re-evaluation and files): the median difference, for the cost estimate.
+    run_wall = {r['run']: r['wall_s'] for r in rows}
+    gaps = [entry['process_wall_s'] - run_wall[name]
+            for session in sessions for name, entry in (session.get('runs') or {}).items()
+            if entry.get('returncode') == 0 and name in run_wall
+            and entry['process_wall_s'] >= run_wall[name]]
+    return float(sorted(gaps)[len(gaps) // 2]) if gaps else 0.0
+
+
 def write_report(out, results_page=None, figures_to=None):
     """Rebuild ``out``'s summary.csv, figures and report.md; optionally splice into a page."""
     rows = summary.collect_rows(out)
@@ -201,8 +223,10 @@ def write_report(out, results_page=None, figures_to=None):
     argv = next((s['argv'] for s in reversed(sessions) if s.get('argv')), None)
     jobs = sessions[-1]['jobs'] if sessions else 1
     wall = sum(s.get('wall_s', 0.0) for s in sessions) if sessions else None
+    overhead = _process_overhead(rows, sessions)
+    command = shlex.join(argv) if argv else None
     links = [(p.stem, f'figures/{p.name}') for p in paths]
-    text = report.markdown(rows, links, shlex.join(argv) if argv else None, wall, jobs)
+    text = report.markdown(rows, links, command, wall, jobs, overhead_s=overhead)
     (out / 'report.md').write_text(text)
     print(f'raed experiment: {len(rows)} runs -> {out / "summary.csv"}, {out / "report.md"}, '
           f'{len(paths)} figures in {out / "figures"}', file=sys.stderr)
@@ -215,7 +239,7 @@ def write_report(out, results_page=None, figures_to=None):
                 shutil.copyfile(path, folder / path.name)
             base = os.path.relpath(folder, page.parent)
             links = [(p.stem, f'{base}/{p.name}') for p in paths]
-            text = report.markdown(rows, links, shlex.join(argv) if argv else None, wall, jobs)
+            text = report.markdown(rows, links, command, wall, jobs, overhead_s=overhead)
         old = page.read_text() if page.is_file() else ''
         page.write_text(report.splice(old, rows[0]['scenario'], text))
         print(f'raed experiment: report spliced into {page}', file=sys.stderr)
