@@ -15,11 +15,13 @@ from raed_ros import paper
 
 SIZE = paper.OBSERVATION_SHAPE[0]
 PIXEL = paper.TABLE_SIZE[0] / SIZE
-# Consecutive exposure points closer than this (table units, a quarter pixel)
-# add nothing visible: the union of discs 0.03 apart differs from the swept
-# band by < 0.004 of a pixel at its edge, so they are thinned out first.
-EXPOSURE_SPACING = PIXEL / 4
-_REACH = int(np.ceil(paper.OBJECT_RADIUS / PIXEL + 0.5))
+# A path is thinned to points this far apart (table units, half a pixel)
+# before drawing: the union of discs 0.0625 apart lies within 0.016 pixel of the
+# swept band at its edge, while drawing every 100 Hz step would cost ~4x more.
+EXPOSURE_SPACING = PIXEL / 2
+# A disc reaches radius + half a pixel (2.5 pixels): pixel j can be lit only if
+# |j + 0.5 - u| < 2.5 for the centre u in pixels, i.e. j = floor(u) - 2 .. floor(u) + 2.
+_REACH = int(np.ceil(paper.OBJECT_RADIUS / PIXEL + 0.5)) - 1
 _OFFSETS = np.arange(-_REACH, _REACH + 1)
 
 
