@@ -147,13 +147,13 @@ def test_bds_point_cloud_layout():
 
 @pytest.mark.parametrize('scenario', paper.SCENARIOS)
 def test_ground_truth_round_trip_is_exact(scenario):
-    from raed_ros.cell import Distraction, draw_distraction, GroundTruth, run_episode
+    from raed_ros.cell import draw_distraction, GroundTruth, run_episode
     dim = 4 if scenario == 'air_hockey' else 8
     distraction = draw_distraction(scenario, 1.0, 2, 0)
     truth = run_episode(scenario, np.full(dim, 0.3), distraction=distraction).ground_truth
-    msg = convert.ground_truth_to_markers(truth, 77, 'table')
-    assert {m.header.frame_id for m in msg.markers} == {'table'}
-    episode_id, decoded = convert.markers_to_ground_truth(msg, GroundTruth, Distraction)
+    msg = convert.ground_truth_to_cloud(truth, 77, 'table')
+    assert msg.header.frame_id == 'table'
+    episode_id, decoded = convert.cloud_to_ground_truth(msg, GroundTruth, distraction)
     assert episode_id == 77
     assert np.array_equal(decoded.final_positions, truth.final_positions)
     assert np.array_equal(decoded.moved, truth.moved)
@@ -164,10 +164,14 @@ def test_ground_truth_round_trip_is_exact(scenario):
         assert np.array_equal(decoded.trajectory, truth.trajectory)
 
 
-def test_ground_truth_from_several_episodes_is_refused():
-    from raed_ros.cell import Distraction, GroundTruth, run_episode
+def test_ground_truth_with_a_foreign_layout_is_refused():
+    from raed_ros.cell import GroundTruth, run_episode
     truth = run_episode('air_hockey', np.full(4, 0.3)).ground_truth
-    msg = convert.ground_truth_to_markers(truth, 5, 'table')
-    msg.markers[-1].header.stamp = convert.episode_stamp(6)
-    with pytest.raises(ValueError, match='several episodes'):
-        convert.markers_to_ground_truth(msg, GroundTruth, Distraction)
+    msg = convert.ground_truth_to_cloud(truth, 5, 'table')
+    msg.fields = msg.fields[:2]
+    with pytest.raises(ValueError, match='fields'):
+        convert.cloud_to_ground_truth(msg, GroundTruth)
+    msg = convert.ground_truth_to_cloud(truth, 5, 'table')
+    msg.width += 1
+    with pytest.raises(ValueError, match='data size'):
+        convert.cloud_to_ground_truth(msg, GroundTruth)

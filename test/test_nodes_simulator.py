@@ -2,13 +2,13 @@
 
 import math
 
+from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
 from raed_ros.cell import Distraction, draw_distraction, GroundTruth, Simulator
 from raed_ros.nodes import convert, qos, topics
-from sensor_msgs.msg import Image, JointState
+from sensor_msgs.msg import Image, JointState, PointCloud2
 from test_nodes_harness import node_command
-from visualization_msgs.msg import MarkerArray
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 pytest_plugins = ['test_nodes_harness']   # the ros_world fixture
@@ -26,17 +26,23 @@ class Client:
         self.node = world.node('test_client')
         self.commands = self.node.create_publisher(JointState, topics.CONTROLLER_TARGETS,
                                                    qos.EPISODE)
-        self.images, self.truths = {}, {}
+        self.images, self.truths, self.applied = {}, {}, {}
         self.node.create_subscription(Image, topics.OBSERVATION, self._on_image, qos.EPISODE)
-        self.node.create_subscription(MarkerArray, topics.GROUND_TRUTH, self._on_truth,
+        self.node.create_subscription(PointCloud2, topics.GROUND_TRUTH, self._on_truth,
                                       qos.EPISODE)
+        self.node.create_subscription(DiagnosticArray, topics.APPLIED_DISTRACTION,
+                                      self._on_applied, qos.EPISODE)
 
     def _on_image(self, msg):
         self.images.setdefault(convert.stamp_episode(msg.header.stamp), []).append(msg)
 
     def _on_truth(self, msg):
-        episode_id, truth = convert.markers_to_ground_truth(msg, GroundTruth, Distraction)
+        episode_id, truth = convert.cloud_to_ground_truth(msg, GroundTruth)
         self.truths.setdefault(episode_id, []).append(truth)
+
+    def _on_applied(self, msg):
+        episode_id, distraction = convert.message_to_distraction(msg, Distraction)
+        self.applied.setdefault(episode_id, []).append(distraction)
 
     def wait_matched(self, subscribers):
         self.world.spin_until(lambda: self.commands.get_subscription_count() >= subscribers,
@@ -49,7 +55,8 @@ class Client:
         return ids
 
     def wait_results(self, ids, timeout_s=60.0):
-        self.world.spin_until(lambda: all(e in self.images and e in self.truths for e in ids),
+        self.world.spin_until(lambda: all(e in self.images and e in self.truths
+                                          and e in self.applied for e in ids),
                               timeout_s, f'results of episodes {ids}')
 
 
@@ -96,7 +103,8 @@ def test_graph_episodes_equal_in_process_episodes_and_bad_targets_are_dropped(ro
         (image,), (truth,) = client.images[episode_id], client.truths[episode_id]
         assert image.header.frame_id == 'camera' and image.encoding == '32FC1'
         assert np.array_equal(convert.image_to_observation(image)[1], episode.observation)
-        assert truth.distraction == episode.ground_truth.distraction is not None
+        assert client.applied[episode_id] == [episode.ground_truth.distraction]
+        assert episode.ground_truth.distraction is not None
         assert np.array_equal(truth.final_positions, episode.ground_truth.final_positions)
         assert np.array_equal(truth.trajectory, episode.ground_truth.trajectory)
     assert world.graphs[0].processes['simulator_node'].poll() is None
@@ -112,6 +120,6 @@ def test_without_distraction_node_the_cell_runs_distraction_free(ros_world):
     client.wait_results(ids)
     more = client.send(np.full((2, 4), 0.6), first_id=10)
     client.wait_results(more)
-    assert all(client.truths[e][0].distraction is None for e in ids + more)
+    assert all(client.applied[e] == [None] for e in ids + more)
     notices = [line for line in world.lines if 'running distraction-free' in line]
     assert len(notices) == 1

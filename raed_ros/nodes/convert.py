@@ -14,11 +14,9 @@ import math
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point
 import numpy as np
 from raed_ros import paper
 from sensor_msgs.msg import Image, JointState, PointCloud2, PointField
-from visualization_msgs.msg import Marker, MarkerArray
 
 NANOSECONDS = 1_000_000_000
 MAX_EPISODE_ID = (2 ** 31) * NANOSECONDS - 1   # builtin_interfaces/Time.sec is int32
@@ -64,9 +62,21 @@ def joint_names(controller_dim):
     raise ValueError(f'controller_dim: expected 4 or 8, got {controller_dim}')
 
 
+_JOINT_NAMES = {}
+
+
 def controller_to_angles(controller):
     """Map controller values in [0, 1] (Table 1) to joint angles in [-pi, pi] radians."""
     return paper.JOINT_LIMIT * (2.0 * np.asarray(controller, dtype=np.float64) - 1.0)
+
+
+_JOINT_NAMES.update({d: joint_names(d) for d in (paper.CONTROLLER_DIM_AIR_HOCKEY,
+                                                  paper.CONTROLLER_DIM_OBJECT_ARRANGEMENT)})
+
+
+def _angle(value):
+    # The cell's mapping (raed_ros.cell.scenarios.joint_targets), operation for operation.
+    return paper.JOINT_LIMIT * (2.0 * value - 1.0)
 
 
 def angles_to_controller(angles):
@@ -76,18 +86,19 @@ def angles_to_controller(angles):
     The closed-form inverse can be off by an ulp; stepping to the neighbour
     that maps back onto the same angle makes the simulator see bit-identical
     joint targets to those an in-process run computes from the controller.
+    Plain floats: a controller has 4 or 8 values, too few for numpy to pay.
     """
-    angles = np.asarray(angles, dtype=np.float64)
-    guess = np.clip((angles / paper.JOINT_LIMIT + 1.0) / 2.0, 0.0, 1.0)
-    controller = guess.copy()
-    for _ in range(8):
-        mapped = controller_to_angles(controller)
-        if np.array_equal(mapped, angles):
-            return controller
-        step = np.where(mapped < angles, np.inf, -np.inf)
-        controller = np.where(mapped == angles, controller, np.nextafter(controller, step))
-    exact = controller_to_angles(controller) == angles
-    return np.where(exact, controller, guess)
+    controller = []
+    for angle in np.asarray(angles, dtype=np.float64).tolist():
+        guess = min(max((angle / paper.JOINT_LIMIT + 1.0) / 2.0, 0.0), 1.0)
+        value = guess
+        for _ in range(8):
+            mapped = _angle(value)
+            if mapped == angle:
+                break
+            value = math.nextafter(value, math.inf if mapped < angle else -math.inf)
+        controller.append(value if _angle(value) == angle else guess)
+    return np.array(controller)
 
 
 def controller_to_joint_state(controller, episode_id):
@@ -95,7 +106,7 @@ def controller_to_joint_state(controller, episode_id):
     controller = np.asarray(controller, dtype=np.float64)
     msg = JointState()
     msg.header.stamp = episode_stamp(episode_id)
-    msg.name = joint_names(controller.size)
+    msg.name = list(_JOINT_NAMES.get(controller.size) or joint_names(controller.size))
     msg.position = array.array('d', controller_to_angles(controller).tobytes())
     return msg
 
@@ -103,19 +114,19 @@ def controller_to_joint_state(controller, episode_id):
 def joint_state_to_controller(msg, controller_dim):
     """Decode a JointState command; return ``(episode_id, controller)``."""
     names = list(msg.name)
-    expected = joint_names(controller_dim)
-    if len(msg.position) != len(names):
-        raise ValueError(f'JointState has {len(names)} names but {len(msg.position)} positions')
-    if sorted(names) != sorted(expected):
-        raise ValueError(f'JointState names {names}; expected {expected}')
-    angles = np.frombuffer(msg.position, dtype=np.float64) if isinstance(
-        msg.position, array.array) else np.asarray(msg.position, dtype=np.float64)
-    angles = angles[[names.index(name) for name in expected]]
-    if not np.all(np.isfinite(angles)):
+    positions = list(msg.position)
+    expected = _JOINT_NAMES.get(controller_dim) or joint_names(controller_dim)
+    if len(positions) != len(names):
+        raise ValueError(f'JointState has {len(names)} names but {len(positions)} positions')
+    if names != expected:
+        if sorted(names) != sorted(expected):
+            raise ValueError(f'JointState names {names}; expected {expected}')
+        positions = [positions[names.index(name)] for name in expected]
+    if not all(math.isfinite(p) for p in positions):
         raise ValueError('JointState positions contain NaN or infinity')
-    if np.any(np.abs(angles) > paper.JOINT_LIMIT):
-        raise ValueError(f'JointState positions outside [-pi, pi]: {angles.tolist()}')
-    return stamp_episode(msg.header.stamp), angles_to_controller(angles)
+    if any(abs(p) > paper.JOINT_LIMIT for p in positions):
+        raise ValueError(f'JointState positions outside [-pi, pi]: {positions}')
+    return stamp_episode(msg.header.stamp), angles_to_controller(positions)
 
 
 # --- observation <-> sensor_msgs/Image ---------------------------------------------
@@ -204,78 +215,73 @@ def message_to_distraction(msg, distraction_cls):
         raise ValueError(f'distraction fields unreadable: {error}') from error
 
 
-# --- ground truth <-> visualization_msgs/MarkerArray --------------------------------
+# --- ground truth <-> sensor_msgs/PointCloud2 ------------------------------------------
 
-def _marker(ns, marker_id, marker_type, episode_id, frame_id):
-    marker = Marker(ns=ns, id=marker_id, type=marker_type, action=Marker.ADD)
-    marker.header.stamp = episode_stamp(episode_id)
-    marker.header.frame_id = frame_id
-    marker.pose.orientation.w = 1.0
-    marker.color.a = 1.0
-    return marker
+# One row per point: final positions of the objects of interest (object = its
+# index, moved = 1 if it moved), then the sampled trajectory (object = -1).
+GROUND_TRUTH_DTYPE = np.dtype({'names': ['x', 'y', 'object', 'moved'],
+                               'formats': ['<f8', '<f8', '<i4', 'u1'],
+                               'offsets': [0, 8, 16, 20], 'itemsize': 24})
+_GROUND_TRUTH_FIELDS = [('x', 0, PointField.FLOAT64), ('y', 8, PointField.FLOAT64),
+                        ('object', 16, PointField.INT32), ('moved', 20, PointField.UINT8)]
+TRAJECTORY_ROW = -1
 
 
-def ground_truth_to_markers(ground_truth, episode_id, frame_id):
+def ground_truth_to_cloud(ground_truth, episode_id, frame_id):
     """
-    Encode an episode's ground truth (analysis only) as markers RViz can draw.
+    Encode an episode's ground truth (analysis only) as a PointCloud2 in table frame.
 
-    ``object`` markers: sphere i at object i's final position, ``text`` is
-    ``moved`` or ``still``. ``trajectory`` (air hockey): the puck's sampled
-    positions. ``distraction``: the applied distraction as JSON, when any.
+    Fields ``x``, ``y`` (float64, exact), ``object`` (int32) and ``moved``
+    (uint8): first one row per object of interest (``object`` = its index,
+    ``moved`` = 1 if it moved), then the trajectory samples (``object`` = -1).
+    The distraction applied travels separately (:func:`distraction_to_message`).
     """
-    markers = []
-    positions = np.asarray(ground_truth.final_positions, dtype=np.float64)
-    for i, ((x, y), moved) in enumerate(zip(positions, ground_truth.moved)):
-        marker = _marker('object', i, Marker.SPHERE, episode_id, frame_id)
-        marker.pose.position = Point(x=float(x), y=float(y), z=0.0)
-        marker.scale.x = marker.scale.y = marker.scale.z = 2.0 * paper.OBJECT_RADIUS
-        marker.text = 'moved' if moved else 'still'
-        marker.color.g = 1.0 if moved else 0.5
-        markers.append(marker)
-    if ground_truth.trajectory is not None:
-        marker = _marker('trajectory', 0, Marker.LINE_STRIP, episode_id, frame_id)
-        marker.scale.x = 0.02
-        marker.color.b = 1.0
-        marker.points = [Point(x=float(x), y=float(y), z=0.0)
-                         for x, y in np.asarray(ground_truth.trajectory, dtype=np.float64)]
-        markers.append(marker)
-    if ground_truth.distraction is not None:
-        marker = _marker('distraction', 0, Marker.TEXT_VIEW_FACING, episode_id, frame_id)
-        marker.scale.z = 0.2
-        marker.color.r = 1.0
-        marker.text = json.dumps(ground_truth.distraction.to_dict())
-        markers.append(marker)
-    return MarkerArray(markers=markers)
+    positions = np.asarray(ground_truth.final_positions, dtype=np.float64).reshape(-1, 2)
+    trajectory = np.zeros((0, 2)) if ground_truth.trajectory is None else np.asarray(
+        ground_truth.trajectory, dtype=np.float64).reshape(-1, 2)
+    rows = np.zeros(len(positions) + len(trajectory), dtype=GROUND_TRUTH_DTYPE)
+    rows['x'] = np.concatenate([positions[:, 0], trajectory[:, 0]])
+    rows['y'] = np.concatenate([positions[:, 1], trajectory[:, 1]])
+    rows['object'][:len(positions)] = np.arange(len(positions))
+    rows['object'][len(positions):] = TRAJECTORY_ROW
+    rows['moved'][:len(positions)] = np.asarray(ground_truth.moved, dtype=bool)
+    msg = PointCloud2()
+    msg.header.stamp = episode_stamp(episode_id)
+    msg.header.frame_id = frame_id
+    msg.height, msg.width = 1, len(rows)
+    msg.fields = [PointField(name=n, offset=o, datatype=t, count=1)
+                  for n, o, t in _GROUND_TRUTH_FIELDS]
+    msg.is_bigendian = False
+    msg.point_step = GROUND_TRUTH_DTYPE.itemsize
+    msg.row_step = msg.point_step * len(rows)
+    msg.is_dense = True
+    msg.data = array.array('B', rows.tobytes())
+    return msg
 
 
-def markers_to_ground_truth(msg, ground_truth_cls, distraction_cls):
-    """Decode ground-truth markers; return ``(episode_id, GroundTruth)``."""
-    if not msg.markers:
-        raise ValueError('ground truth has no markers')
-    episode_ids = {stamp_episode(m.header.stamp) for m in msg.markers}
-    if len(episode_ids) != 1:
-        raise ValueError(f'ground truth markers stamped with several episodes {episode_ids}')
-    by_ns = {}
-    for marker in msg.markers:
-        by_ns.setdefault(marker.ns, []).append(marker)
-    objects = sorted(by_ns.get('object', []), key=lambda m: m.id)
-    if not objects:
-        raise ValueError('ground truth has no object markers')
-    final_positions = np.array([[m.pose.position.x, m.pose.position.y] for m in objects])
-    moved = np.array([m.text == 'moved' for m in objects])
-    trajectory = None
-    if 'trajectory' in by_ns:
-        trajectory = np.array([[p.x, p.y] for p in by_ns['trajectory'][0].points])
-        trajectory = trajectory.reshape(-1, 2)
-    distraction = None
-    if 'distraction' in by_ns:
-        try:
-            distraction = distraction_cls.from_dict(json.loads(by_ns['distraction'][0].text))
-        except (json.JSONDecodeError, TypeError, KeyError) as error:
-            raise ValueError(f'distraction marker unreadable: {error}') from error
-    truth = ground_truth_cls(final_positions=final_positions, trajectory=trajectory,
-                             moved=moved, distraction=distraction)
-    return episode_ids.pop(), truth
+def cloud_to_ground_truth(msg, ground_truth_cls, distraction=None):
+    """
+    Decode ground truth; return ``(episode_id, GroundTruth)``.
+
+    No trajectory rows -> ``trajectory`` None (object arrangement). The
+    distraction applied comes from its own message and is passed in.
+    """
+    layout = [(f.name, f.offset, f.datatype, f.count) for f in msg.fields]
+    if layout != [(n, o, t, 1) for n, o, t in _GROUND_TRUTH_FIELDS] or msg.is_bigendian \
+            or msg.point_step != GROUND_TRUTH_DTYPE.itemsize:
+        raise ValueError('ground truth cloud: fields are not x, y, object, moved')
+    if len(msg.data) != msg.point_step * msg.width * msg.height:
+        raise ValueError('ground truth cloud: data size does not match its points')
+    rows = np.frombuffer(msg.data, dtype=GROUND_TRUTH_DTYPE)
+    objects = rows[rows['object'] >= 0]
+    if not len(objects) or not np.array_equal(objects['object'], np.arange(len(objects))):
+        raise ValueError('ground truth cloud: object rows missing or out of order')
+    samples = rows[rows['object'] == TRAJECTORY_ROW]
+    trajectory = np.stack([samples['x'], samples['y']], axis=1) if len(samples) else None
+    truth = ground_truth_cls(final_positions=np.stack([objects['x'], objects['y']], axis=1),
+                             trajectory=trajectory, moved=objects['moved'].astype(bool),
+                             distraction=distraction)
+    return stamp_episode(msg.header.stamp), truth
 
 
 # --- live state ---------------------------------------------------------------------

@@ -24,7 +24,7 @@ class DistractionNode(Node):
     def __init__(self):
         """Declare parameters and wire the command subscription to the verdict topic."""
         super().__init__('distraction_node')
-        self.run = runtime.declare_run_parameters(self)
+        self.run = runtime.declare_run_parameters(self, sections=())
         self.params = runtime.declare_node_parameters(self, NODE_PARAMETERS)
         runtime.warn_undeclared(self)
         from raed_ros.cell import draw_distraction

@@ -2,18 +2,20 @@
 The AURORA node's side of the episode topics: send a batch, gather its results.
 
 :class:`EpisodeClient` publishes one JointState per controller and collects the
-observation Image and ground-truth MarkerArray of each episode by stamp. A
+observation Image, ground-truth PointCloud2 and applied distraction of each
+episode by stamp. A
 result for an episode not outstanding, or a second result for one, is logged
 and dropped. Episodes still missing after ``result_timeout_s`` are sent again
 (up to ``max_resends`` times); what never comes back is reported missing, and
 AURORA carries on without it.
 """
 
+import dataclasses
 import time
 
+from diagnostic_msgs.msg import DiagnosticArray
 from raed_ros.nodes import convert, qos, runtime, topics
-from sensor_msgs.msg import Image, JointState
-from visualization_msgs.msg import MarkerArray
+from sensor_msgs.msg import Image, JointState, PointCloud2
 
 
 class EpisodeClient:
@@ -26,17 +28,18 @@ class EpisodeClient:
         self.executor = executor
         self.stop = stop
         self.params = params
-        self._classes = (GroundTruth, Distraction)
+        self._ground_truth_cls, self._distraction_cls = GroundTruth, Distraction
         self.commands = node.create_publisher(JointState, topics.CONTROLLER_TARGETS,
                                               qos.EPISODE)
         image_qos = qos.observation_qos(params['observation_reliability'])
         self.images = node.create_subscription(Image, topics.OBSERVATION, self.on_image,
                                                image_qos)
-        self.truths = node.create_subscription(MarkerArray, topics.GROUND_TRUTH, self.on_truth,
+        self.truths = node.create_subscription(PointCloud2, topics.GROUND_TRUTH, self.on_truth,
                                                qos.EPISODE)
+        self.applied = node.create_subscription(DiagnosticArray, topics.APPLIED_DISTRACTION,
+                                                self.on_applied, qos.EPISODE)
         self.outstanding = set()
-        self.observations = {}
-        self.ground_truths = {}
+        self.observations, self.ground_truths, self.distractions = {}, {}, {}
 
     def wait_for_graph(self):
         """Wait (bounded by ``graph_wait_s``) until simulator and peers are matched."""
@@ -44,7 +47,8 @@ class EpisodeClient:
             return (self.commands.get_subscription_count()
                     >= self.params['expected_command_subscribers']
                     and self.images.get_publisher_count() > 0
-                    and self.truths.get_publisher_count() > 0)
+                    and self.truths.get_publisher_count() > 0
+                    and self.applied.get_publisher_count() > 0)
         return runtime.spin_until(self.executor, matched, self.stop,
                                   self.params['graph_wait_s'])
 
@@ -61,12 +65,22 @@ class EpisodeClient:
     def on_truth(self, msg):
         """Keep the ground truth of an outstanding episode; drop anything else."""
         try:
-            episode_id, truth = convert.markers_to_ground_truth(msg, *self._classes)
+            episode_id, truth = convert.cloud_to_ground_truth(msg, self._ground_truth_cls)
             self._check(episode_id, self.ground_truths)
         except ValueError as error:
             self.node.get_logger().warning(f'dropped ground truth: {error}')
             return
         self.ground_truths[episode_id] = truth
+
+    def on_applied(self, msg):
+        """Keep the distraction an outstanding episode ran with; drop anything else."""
+        try:
+            episode_id, distraction = convert.message_to_distraction(msg, self._distraction_cls)
+            self._check(episode_id, self.distractions)
+        except ValueError as error:
+            self.node.get_logger().warning(f'dropped applied distraction: {error}')
+            return
+        self.distractions[episode_id] = distraction
 
     def _check(self, episode_id, received):
         if episode_id not in self.outstanding:
@@ -74,9 +88,12 @@ class EpisodeClient:
         if episode_id in received:
             raise ValueError(f'duplicate result for episode id {episode_id}')
 
+    def _has_result(self, episode_id):
+        return (episode_id in self.observations and episode_id in self.ground_truths
+                and episode_id in self.distractions)
+
     def _complete(self):
-        return all(e in self.observations and e in self.ground_truths
-                   for e in self.outstanding)
+        return all(self._has_result(e) for e in self.outstanding)
 
     def evaluate(self, episode_ids, controllers):
         """
@@ -87,7 +104,7 @@ class EpisodeClient:
         """
         episode_ids = [int(e) for e in episode_ids]
         self.outstanding = set(episode_ids)
-        self.observations, self.ground_truths = {}, {}
+        self.observations, self.ground_truths, self.distractions = {}, {}, {}
         todo = list(zip(episode_ids, controllers))
         for attempt in range(self.params['max_resends'] + 1):
             for episode_id, controller in todo:
@@ -95,17 +112,17 @@ class EpisodeClient:
             if runtime.spin_until(self.executor, self._complete, self.stop,
                                   self.params['result_timeout_s']) or self.stop:
                 break
-            todo = [(e, c) for e, c in todo
-                    if e not in self.observations or e not in self.ground_truths]
+            todo = [(e, c) for e, c in todo if not self._has_result(e)]
             self.node.get_logger().warning(
                 f'{len(todo)} episode(s) without results after '
                 f'{self.params["result_timeout_s"]} s (attempt {attempt + 1})'
                 + ('; sending them again' if attempt < self.params['max_resends'] else ''))
-        done = [e for e in episode_ids if e in self.observations and e in self.ground_truths]
+        done = [e for e in episode_ids if self._has_result(e)]
         result = (done, [self.observations[e] for e in done],
-                  [self.ground_truths[e] for e in done])
+                  [dataclasses.replace(self.ground_truths[e], distraction=self.distractions[e])
+                   for e in done])
         self.outstanding = set()
-        self.observations, self.ground_truths = {}, {}
+        self.observations, self.ground_truths, self.distractions = {}, {}, {}
         return result
 
     def idle(self, seconds):

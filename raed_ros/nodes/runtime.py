@@ -7,10 +7,12 @@ before it exits. Every wait has a deadline; nothing blocks forever.
 """
 
 import array
+import dataclasses
 import signal
 import threading
 import time
 
+from raed_ros import config as config_io
 from raed_ros import run_config
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
@@ -19,6 +21,8 @@ from rclpy.signals import SignalHandlerOptions
 
 # Nodes spin in slices of this many seconds so a stop request is seen promptly.
 SPIN_SLICE_S = 0.05
+YAML_NULLS = ('null', 'Null', 'NULL', '~')
+RUN_SECTIONS = ('cell', 'training', 'aurora')
 
 
 class StopFlag:
@@ -61,20 +65,45 @@ def finish(node, executor):
         rclpy.shutdown()
 
 
-def declare_run_parameters(node):
-    """
-    Declare every ``RunConfig`` parameter on ``node`` and return the RunConfig.
+def _section_classes(sections):
+    # Imported on demand: the simulator and distraction nodes need no torch.
+    classes = {}
+    if 'cell' in sections:
+        from raed_ros.cell import CellConfig
+        classes['cell'] = CellConfig
+    if 'aurora' in sections:
+        from raed_ros.aurora import AuroraConfig
+        classes['aurora'] = AuroraConfig
+    if 'training' in sections:
+        from raed_ros.models import TrainingConfig
+        classes['training'] = TrainingConfig
+    return classes
 
-    Parameters are dynamically typed so a YAML ``1`` for a float field is
-    accepted; :func:`raed_ros.run_config.from_parameters` then checks types and
-    values with the same rules as ``raed run``.
+
+def _top_level_defaults():
+    fields = {f.name: f.default for f in dataclasses.fields(run_config.RunConfig)}
+    return {name: fields[name] for name in run_config.TOP_LEVEL}
+
+
+def declare_run_parameters(node, sections=RUN_SECTIONS):
     """
-    defaults = run_config.RunConfig().to_parameters()
+    Declare the ``RunConfig`` parameters a node uses and return their values.
+
+    Every node declares the top level (scenario, method, stochasticity, seed)
+    and the run-config ``sections`` it needs; the AURORA node takes all three
+    and gets a full :class:`raed_ros.run_config.RunConfig`, the others a
+    :class:`NodeRunConfig`. Parameters are dynamically typed so a YAML ``1``
+    for a float field is accepted; values are then checked with the same rules
+    as ``raed run`` (:mod:`raed_ros.config`).
+    """
+    classes = _section_classes(sections)
+    defaults = _top_level_defaults()
+    for name, cls in classes.items():
+        defaults.update(config_io.to_parameters(cls(), prefix=name + '.'))
     dynamic = ParameterDescriptor(dynamic_typing=True)
-    for name, default in defaults.items():
-        node.declare_parameter(name, None if default in (None, []) else default, dynamic)
     flat = {}
     for name, default in defaults.items():
+        node.declare_parameter(name, None if default in (None, []) else default, dynamic)
         value = node.get_parameter(name).value
         if isinstance(value, array.array):
             value = value.tolist()
@@ -82,8 +111,29 @@ def declare_run_parameters(node):
             value = list(value)
         if value is None and default == []:
             continue
+        if default is None and value in YAML_NULLS:
+            value = None   # the ROS params parser turns YAML null into the string 'null'
         flat[name] = value
-    return run_config.from_parameters(flat)
+    if set(sections) == set(RUN_SECTIONS):
+        return run_config.from_parameters(flat)
+    top = {name: flat[name] for name in run_config.TOP_LEVEL}
+    top = config_io.build_dataclass(NodeRunConfig, top)
+    run_config.validate_top_level(top.scenario, top.method, top.stochasticity, top.seed)
+    for name, cls in classes.items():
+        setattr(top, name, config_io.build_dataclass(cls, config_io.section(flat, name),
+                                                     prefix=name + '.'))
+    return top
+
+
+@dataclasses.dataclass
+class NodeRunConfig:
+    """The top level of a RunConfig plus the sections a node declared."""
+
+    scenario: str = 'air_hockey'
+    method: str = 'raed'
+    stochasticity: float = 0.0
+    seed: int = 0
+    cell: object = None
 
 
 def declare_node_parameters(node, defaults):
@@ -94,10 +144,16 @@ def declare_node_parameters(node, defaults):
 
 
 def warn_undeclared(node):
-    """Log parameters given to the node (params file, -p) that it does not know."""
+    """
+    Log parameters given to the node (params file, -p) that it does not know.
+
+    Run-config sections a node does not declare (the simulator has no
+    ``training.*``) are expected in a shared params file and not reported.
+    """
     overrides = getattr(node, '_parameter_overrides', {}) or {}
     unknown = sorted(name for name in overrides
-                     if not node.has_parameter(name) and name != 'use_sim_time')
+                     if not node.has_parameter(name) and name != 'use_sim_time'
+                     and name.partition('.')[0] not in RUN_SECTIONS)
     if unknown:
         node.get_logger().warning(f'ignoring unknown parameter(s): {", ".join(unknown)}')
 

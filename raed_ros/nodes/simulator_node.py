@@ -17,8 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 from raed_ros.nodes import convert, qos, runtime, topics
 from rclpy.node import Node
-from sensor_msgs.msg import Image, JointState
-from visualization_msgs.msg import MarkerArray
+from sensor_msgs.msg import Image, JointState, PointCloud2
 
 NODE_PARAMETERS = {
     'camera_frame': 'camera',          # frame_id of the observation images
@@ -45,7 +44,7 @@ class SimulatorNode(Node):
         """Declare parameters, start the Simulator and settle the distraction source."""
         super().__init__('simulator_node')
         from raed_ros.cell import Distraction, scenario_spec, Simulator
-        self.run = runtime.declare_run_parameters(self)
+        self.run = runtime.declare_run_parameters(self, sections=('cell',))
         self.params = runtime.declare_node_parameters(self, NODE_PARAMETERS)
         runtime.warn_undeclared(self)
         if self.params['observation_encoding'] not in convert.OBSERVATION_ENCODINGS:
@@ -62,7 +61,9 @@ class SimulatorNode(Node):
         self.last_arrival = 0.0
         self.free_logged = False
         self.observations = self.create_publisher(Image, topics.OBSERVATION, qos.EPISODE)
-        self.truths = self.create_publisher(MarkerArray, topics.GROUND_TRUTH, qos.EPISODE)
+        self.truths = self.create_publisher(PointCloud2, topics.GROUND_TRUTH, qos.EPISODE)
+        self.applied = self.create_publisher(DiagnosticArray, topics.APPLIED_DISTRACTION,
+                                             qos.EPISODE)
         self.distraction_sub = self.create_subscription(
             DiagnosticArray, topics.DISTRACTIONS, self.on_distraction, qos.EPISODE)
         self.command_sub = None
@@ -134,8 +135,10 @@ class SimulatorNode(Node):
             self.observations.publish(convert.observation_to_image(
                 episode.observation, episode_id, self.params['camera_frame'],
                 self.params['observation_encoding']))
-            self.truths.publish(convert.ground_truth_to_markers(
+            self.truths.publish(convert.ground_truth_to_cloud(
                 episode.ground_truth, episode_id, self.params['table_frame']))
+            self.applied.publish(convert.distraction_to_message(
+                episode.ground_truth.distraction, episode_id, self.params['table_frame']))
             del self.pending[episode_id]
             self.verdicts.pop(episode_id, None)
             self.done[episode_id] = None

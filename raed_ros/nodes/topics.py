@@ -8,6 +8,7 @@ Episode topics carry one message per episode, stamped with the episode id
 CONTROLLER_TARGETS = 'controller_targets'   # sensor_msgs/JointState, aurora -> sim, distraction
 DISTRACTIONS = 'distractions'               # diagnostic_msgs/DiagnosticArray, distraction -> sim
 OBSERVATION = 'observation'                 # sensor_msgs/Image, sim -> aurora
-GROUND_TRUTH = 'ground_truth'               # visualization_msgs/MarkerArray, sim -> aurora
+GROUND_TRUTH = 'ground_truth'               # sensor_msgs/PointCloud2, sim -> aurora
+APPLIED_DISTRACTION = 'ground_truth/distraction'  # diagnostic_msgs/DiagnosticArray, sim -> aurora
 COLLECTION_BDS = 'collection/bds'           # sensor_msgs/PointCloud2, aurora (latched)
 DIAGNOSTICS = 'diagnostics'                 # diagnostic_msgs/DiagnosticArray, aurora (latched)

@@ -1,0 +1,125 @@
+"""
+``raed bench graph``: what running AURORA through the ROS graph costs.
+
+Runs one budget twice in the same invocation: in-process (``run_inprocess``)
+and through the node graph (three processes, ``raed cell``'s launcher), and
+prints one JSON line per run, then
+``{"summary": {"inprocess_s": ..., "graph_s": ..., "overhead": ...}}`` with
+overhead = graph_s / inprocess_s - 1. graph_s is end to end, from starting
+the processes (imports, discovery included) to aurora_node's exit. The run
+lines also give the simulation seconds summed from metrics.csv, which isolate
+the per-episode messaging cost from start-up. Both runs must end with the
+same collection; the benchmark says whether they did.
+"""
+
+import csv
+import json
+import os
+import pathlib
+import subprocess
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from raed_ros import run_config
+from raed_ros.aurora.recorder import config_document
+from raed_ros.nodes import cell, launcher
+
+# The default budget: Table 1's batch of 256 controllers, one training
+# (Table 1: first at iteration 10), training capped so the benchmark measures
+# the graph rather than the network and finishes in a few minutes on 2 cores.
+DEFAULTS = {'scenario': 'air_hockey', 'method': 'raed', 'stochasticity': 0.5, 'seed': 0,
+            'aurora.iterations': 12, 'aurora.figures': False, 'training.max_epochs': 20}
+
+
+def add_arguments(parser):
+    """Register the options of ``raed bench graph``."""
+    parser.add_argument('--config', help='run config (default: the benchmark budget)')
+    parser.add_argument('--set', action='append', default=[], metavar='NAME=VALUE',
+                        help='override a parameter, e.g. --set aurora.iterations=5')
+    parser.add_argument('--out', help='keep both run directories here (default: a temp dir)')
+    parser.add_argument('--timeout', type=float, default=3600.0,
+                        help='give up on the graph run after this many seconds')
+
+
+def _sim_seconds(out_dir):
+    with open(pathlib.Path(out_dir) / 'metrics.csv', newline='') as stream:
+        return sum(float(row['sim_s']) for row in csv.DictReader(stream))
+
+
+def _same_collection(first, second):
+    with np.load(pathlib.Path(first) / 'collection.npz') as a, \
+            np.load(pathlib.Path(second) / 'collection.npz') as b:
+        return all(np.array_equal(a[k], b[k], equal_nan=True) for k in ('controllers', 'bds'))
+
+
+def run_inprocess_timed(config_path, out_dir, timeout_s):
+    """Run ``raed run``'s in-process loop as a fresh process; return its JSON line."""
+    script = ('import sys\n'
+              'from raed_ros import run_config\n'
+              'from raed_ros.aurora.runner import run_inprocess\n'
+              'run_inprocess(run_config.load(sys.argv[1]), sys.argv[2], progress=False)\n')
+    tick = time.perf_counter()
+    done = subprocess.run([sys.executable, '-c', script, str(config_path), str(out_dir)],
+                          capture_output=True, text=True, timeout=timeout_s)
+    seconds = time.perf_counter() - tick
+    if done.returncode != 0:
+        raise RuntimeError(f'in-process run failed ({done.returncode}):\n{done.stderr[-4000:]}')
+    return _run_line('inprocess', seconds, out_dir)
+
+
+def _run_line(name, seconds, out_dir):
+    summary = json.loads((pathlib.Path(out_dir) / 'summary.json').read_text())
+    return {'run': name, 'seconds': seconds, 'sim_s': _sim_seconds(out_dir),
+            'run_wall_s': summary['wall_s'], 'startup_s': seconds - summary['wall_s'],
+            'iterations': summary['iterations'], 'collection_size': summary['collection_size']}
+
+
+def run_graph_timed(config_path, out_dir, timeout_s):
+    """Run through the node graph; return its JSON line (raises if the graph fails)."""
+    out_dir = pathlib.Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    commands = cell.graph_commands(str(config_path), out_dir)
+    lines = []
+    # A private domain so a benchmark never talks to another graph on this machine.
+    env = {'ROS_DOMAIN_ID': os.environ.get('ROS_DOMAIN_ID', str(100 + os.getpid() % 100)),
+           'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+    tick = time.perf_counter()
+    with launcher.ProcessGraph(commands, env=env, sink=lines.append) as graph:
+        status = graph.wait(timeout_s)
+    seconds = time.perf_counter() - tick
+    if status != 0:
+        raise RuntimeError(f'graph run failed with status {status}:\n' + '\n'.join(lines[-40:]))
+    return _run_line('graph', seconds, out_dir)
+
+
+def main(args):
+    """Run both, print the JSON lines; return 0 (1 when the graph run fails)."""
+    overrides = dict(DEFAULTS) if not args.config else {}
+    overrides.update(cell.parse_overrides(args.set))
+    resolved = run_config.load(args.config, overrides)
+    with tempfile.TemporaryDirectory(prefix='raed_bench_graph_') as scratch:
+        root = pathlib.Path(args.out or scratch)
+        for name in ('inprocess', 'graph'):
+            if (root / name).exists():
+                raise SystemExit(f'{root / name} exists; choose an empty --out')
+        root.mkdir(parents=True, exist_ok=True)
+        config_path = root / 'bench_config.yaml'
+        config_path.write_text(config_document(resolved))
+        print(json.dumps({'config': resolved.to_parameters()}), flush=True)
+        try:
+            inprocess = run_inprocess_timed(config_path, root / 'inprocess', args.timeout)
+            print(json.dumps(inprocess), flush=True)
+            graph = run_graph_timed(config_path, root / 'graph', args.timeout)
+        except (RuntimeError, subprocess.TimeoutExpired) as error:
+            print(json.dumps({'error': str(error)}), flush=True)
+            return 1
+        graph['same_collection'] = _same_collection(root / 'inprocess', root / 'graph')
+        print(json.dumps(graph), flush=True)
+    summary = {'inprocess_s': round(inprocess['seconds'], 3),
+               'graph_s': round(graph['seconds'], 3),
+               'overhead': round(graph['seconds'] / inprocess['seconds'] - 1.0, 4)}
+    print(json.dumps({'summary': summary}), flush=True)
+    return 0
