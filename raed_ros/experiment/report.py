@@ -105,13 +105,38 @@ def estimate_table(rows, jobs, iterations=None, overhead_s=0.0):
     return '\n'.join(lines)
 
 
+# Always shown in the settings table, even where the sweep keeps the paper's value.
+KEY_SETTINGS = ('aurora.iterations', 'aurora.target_size', 'aurora.batch_size',
+                'training.max_epochs')
+
+
+def settings_table(used, defaults):
+    """
+    Return the run settings of the sweep next to the defaults (the paper's Tables 1, 4).
+
+    ``used`` / ``defaults`` are flat parameter dicts (``RunConfig.to_parameters``);
+    listed are KEY_SETTINGS and every parameter where the sweep departs from the
+    default, so a reduced preset states each of its reductions.
+    """
+    keys = [k for k in KEY_SETTINGS if k in used]
+    keys += sorted(k for k in used if k not in keys and '.' in k
+                   and used[k] != defaults.get(k))
+    lines = ['| parameter | this sweep | default (paper, Tables 1 / 4, or docs) |',
+             '| --- | --- | --- |']
+    for key in keys:
+        lines.append(f'| `{key}` | {used[key]} | {defaults.get(key)} |')
+    return '\n'.join(lines)
+
+
 def markdown(rows, figure_links, command=None, session_wall_s=None, jobs=1, iterations=None,
-             overhead_s=0.0):
+             overhead_s=0.0, settings=None):
     """Return the full generated report of one scenario's sweep."""
     scenario = rows[0]['scenario']
     parts = [f'### {figures.TITLES[scenario]}: measured']
     if command:
         parts.append(f'Command: `{command}`')
+    if settings:
+        parts += ['Run settings (the rest as the paper / the documented defaults):', settings]
     if session_wall_s is not None:
         parts.append(f'Sweep wall time: {format_duration(session_wall_s)} '
                      f'({len(rows)} runs, {jobs} at a time).')

@@ -20,6 +20,7 @@ import sys
 import time
 
 from raed_ros import paper
+from raed_ros import run_config as run_config_io
 from raed_ros.experiment import figures, plan, report, runs, scheduler, summary
 
 # The methods each scenario was evaluated with in the paper (Sec. 4.4: RAED-KLPENALTY
@@ -206,6 +207,22 @@ def _process_overhead(rows, sessions):
     return float(sorted(gaps)[len(gaps) // 2]) if gaps else 0.0
 
 
+def _settings(out, row):
+    # The config of one run of the sweep (they differ only in the top level) against
+    # the defaults, iterations resolved to the scenario's Table 1 budget on both sides.
+    path = out / 'configs' / f'{row["run"]}.yaml'
+    if not path.is_file():
+        return None
+    used = run_config_io.load(path)
+    defaults = run_config_io.load(None, {'scenario': used.scenario})
+    flat = []
+    for config in (used, defaults):
+        parameters = config.to_parameters()
+        parameters['aurora.iterations'] = config.aurora.resolved_iterations(config.scenario)
+        flat.append(parameters)
+    return report.settings_table(*flat)
+
+
 def write_report(out, results_page=None, figures_to=None):
     """Rebuild ``out``'s summary.csv, figures and report.md; optionally splice into a page."""
     rows = summary.collect_rows(out)
@@ -225,8 +242,10 @@ def write_report(out, results_page=None, figures_to=None):
     wall = sum(s.get('wall_s', 0.0) for s in sessions) if sessions else None
     overhead = _process_overhead(rows, sessions)
     command = shlex.join(argv) if argv else None
+    settings = _settings(out, rows[0])
     links = [(p.stem, f'figures/{p.name}') for p in paths]
-    text = report.markdown(rows, links, command, wall, jobs, overhead_s=overhead)
+    text = report.markdown(rows, links, command, wall, jobs, overhead_s=overhead,
+                           settings=settings)
     (out / 'report.md').write_text(text)
     print(f'raed experiment: {len(rows)} runs -> {out / "summary.csv"}, {out / "report.md"}, '
           f'{len(paths)} figures in {out / "figures"}', file=sys.stderr)
@@ -239,7 +258,8 @@ def write_report(out, results_page=None, figures_to=None):
                 shutil.copyfile(path, folder / path.name)
             base = os.path.relpath(folder, page.parent)
             links = [(p.stem, f'{base}/{p.name}') for p in paths]
-            text = report.markdown(rows, links, command, wall, jobs, overhead_s=overhead)
+            text = report.markdown(rows, links, command, wall, jobs, overhead_s=overhead,
+                                   settings=settings)
         old = page.read_text() if page.is_file() else ''
         page.write_text(report.splice(old, rows[0]['scenario'], text))
         print(f'raed experiment: report spliced into {page}', file=sys.stderr)
