@@ -70,8 +70,8 @@ def controller_to_angles(controller):
     return paper.JOINT_LIMIT * (2.0 * np.asarray(controller, dtype=np.float64) - 1.0)
 
 
-_JOINT_NAMES.update({d: joint_names(d) for d in (paper.CONTROLLER_DIM_AIR_HOCKEY,
-                                                  paper.CONTROLLER_DIM_OBJECT_ARRANGEMENT)})
+_CONTROLLER_DIMS = (paper.CONTROLLER_DIM_AIR_HOCKEY, paper.CONTROLLER_DIM_OBJECT_ARRANGEMENT)
+_JOINT_NAMES.update({dim: joint_names(dim) for dim in _CONTROLLER_DIMS})
 
 
 def _angle(value):
