@@ -5,8 +5,10 @@ import multiprocessing
 import numpy as np
 import pytest
 
-from raed_ros.cell import draw_distraction, run_episode, Simulator
+from raed_ros.cell import CellConfig, draw_distraction, run_episode, Simulator
+from raed_ros.cell import episode as episode_module
 from raed_ros.cell.episode import run_validated
+from raed_ros.cell.physics import World
 
 
 def _same(a, b):
@@ -60,17 +62,27 @@ def test_episode_shape_and_ground_truth_contract():
     assert episode.ground_truth.trajectory is None
 
 
-def test_settling_shortcut_leaves_outcomes_unchanged(monkeypatch):
+@pytest.mark.parametrize('scenario,dim', [('air_hockey', 4), ('object_arrangement', 8)])
+def test_settling_shortcut_leaves_outcomes_unchanged(monkeypatch, scenario, dim):
     # Stopping once nothing can move again must give the same bits as stepping on.
-    from raed_ros.cell import config as config_module, episode as episode_module
     rng = np.random.default_rng(8)
-    config = config_module.CellConfig()
-    controllers = rng.random((40, 4))
-    fast = [run_validated('air_hockey', c, None, config) for c in controllers]
+    config = CellConfig()
+    controllers = rng.random((40, dim))
+    controllers[:3] = 0.5   # no-move controllers: these certainly settle
+    stopped = []
+    real_settled = World.settled
+
+    def settled(world):
+        result = real_settled(world)
+        stopped.append(result)
+        return result
+
+    monkeypatch.setattr(World, 'settled', settled)
+    fast = [run_validated(scenario, c, None, config) for c in controllers]
+    assert any(stopped)
     monkeypatch.setattr(episode_module, 'SETTLE_CHECK_STEPS', config.steps)
-    full = [run_validated('air_hockey', c, None, config) for c in controllers]
+    full = [run_validated(scenario, c, None, config) for c in controllers]
     assert all(_same(a, b) for a, b in zip(fast, full))
-    assert any(not e.ground_truth.moved[0] for e in fast)
 
 
 def test_simulator_always_stops_its_workers():

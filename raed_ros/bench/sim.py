@@ -4,7 +4,10 @@
 Both paths run in one invocation on the same machine, so their ratio is
 meaningful even on a noisy box. The batched path is a :class:`Simulator` with
 one worker per usable core (its start-up is reported separately); the single
-path is ``run_episode`` in this process, one call per episode. The shared
+path is ``run_episode`` in this process, one call per episode. CPU times are
+printed too: on a machine shared with other jobs, wall-clock rates drop while
+CPU milliseconds per episode do not, and the idle projection (workers x
+episodes per worker CPU second) shows what the cores alone would give. The shared
 episodes are compared: which controllers move an object must be identical
 (it is: the outcomes are the same bit for bit).
 
@@ -56,11 +59,13 @@ def bench_scenario(scenario, episodes, single, stochasticity, workers, seed, con
         batched = sim.evaluate(controllers, distractions)
         finished = time.perf_counter()
         used_workers = sim.workers
+        cpu_s = sim.last_cpu_s
     count = min(single, episodes)
-    single_start = time.perf_counter()
+    single_start, single_cpu = time.perf_counter(), time.process_time()
     singles = [run_episode(scenario, controllers[i], distractions[i], config)
                for i in range(count)]
     single_s = time.perf_counter() - single_start
+    single_cpu_s = time.process_time() - single_cpu
     identical = all(
         np.array_equal(a.observation, b.observation)
         and np.array_equal(a.ground_truth.moved, b.ground_truth.moved)
@@ -75,6 +80,10 @@ def bench_scenario(scenario, episodes, single, stochasticity, workers, seed, con
             'episodes_per_s': round(episodes / (finished - ready), 1),
             'single_episodes': count, 'single_s': round(single_s, 3),
             'single_episodes_per_s': round(count / single_s, 1),
+            'worker_cpu_ms_per_episode': round(cpu_s / episodes * 1e3, 3),
+            'single_cpu_ms_per_episode': round(single_cpu_s / count * 1e3, 3),
+            # What the batch would reach with every core to itself (no other load).
+            'idle_projection_episodes_per_s': round(used_workers * episodes / cpu_s, 1),
             'speedup': round((episodes / (finished - ready)) / (count / single_s), 2),
             'identical_outcomes': bool(identical),
             'clean_episodes': len(clean),

@@ -3,10 +3,10 @@ The overhead camera: 40 x 40 images of the objects, never of the arm (Sec. 4.1, 
 
 Image convention: ``image[row, col]``, row 0 is the table's top edge (y = 5) and
 column 0 its left edge (x = 0); a pixel is 5 / 40 = 0.125 table units wide and
-its value is the share of it covered by an object, anti-aliased over one pixel
+its value is how much of it an object covers, anti-aliased over one pixel
 (``clip((radius - distance) / pixel + 0.5, 0, 1)`` at the pixel centre), so
 sub-pixel positions stay visible. A long exposure is the per-pixel maximum over
-every physics step, so a trajectory reads as a band as wide as the puck.
+the whole path of every puck, so a trajectory reads as a band as wide as the puck.
 """
 
 import numpy as np
@@ -16,13 +16,34 @@ from raed_ros import paper
 SIZE = paper.OBSERVATION_SHAPE[0]
 PIXEL = paper.TABLE_SIZE[0] / SIZE
 # A path is thinned to points this far apart (table units, half a pixel)
-# before drawing: the union of discs 0.0625 apart lies within 0.016 pixel of the
-# swept band at its edge, while drawing every 100 Hz step would cost ~4x more.
+# before drawing: the union of discs 0.0625 apart lies within 0.016 pixel of
+# the swept band at its edge, and drawing every 100 Hz step costs ~4x more.
 EXPOSURE_SPACING = PIXEL / 2
+# Disc centres are snapped to 1/64 pixel so that each disc is a precomputed
+# stamp: values change by at most 1/128 (a 1/128-pixel shift), far below what a
+# 40 x 40 observation resolves, and drawing costs a table lookup.
+PHASES = 64
 # A disc reaches radius + half a pixel (2.5 pixels): pixel j can be lit only if
 # |j + 0.5 - u| < 2.5 for the centre u in pixels, i.e. j = floor(u) - 2 .. floor(u) + 2.
-_REACH = int(np.ceil(paper.OBJECT_RADIUS / PIXEL + 0.5)) - 1
-_OFFSETS = np.arange(-_REACH, _REACH + 1)
+REACH = int(np.ceil(paper.OBJECT_RADIUS / PIXEL + 0.5)) - 1
+# Padding so that stamps near the walls need no bounds checks.
+_PAD = REACH + 1
+_PADDED = SIZE + 2 * _PAD
+
+
+def _stamps():
+    offsets = np.arange(-REACH, REACH + 1)
+    phase = (np.arange(PHASES) + 0.5) / PHASES
+    # dx[qu, dj] = pixel centre minus disc centre, in pixels.
+    dx = offsets[None, :] + 0.5 - phase[:, None]
+    distance = np.hypot(dx[:, None, None, :], dx[None, :, :, None]) * PIXEL  # [qu, qv, dr, dj]
+    values = np.clip((paper.OBJECT_RADIUS - distance) / PIXEL + 0.5, 0.0, 1.0)
+    stamps = values.astype(np.float32).reshape(PHASES * PHASES, -1)
+    flat_offsets = (offsets[:, None] * _PADDED + offsets[None, :]).reshape(-1)
+    return stamps, flat_offsets
+
+
+_STAMPS, _FLAT_OFFSETS = _stamps()
 
 
 def _thin(path):
@@ -37,39 +58,34 @@ def _thin(path):
     return path[keep]
 
 
-def draw_discs(points, image=None):
-    """
-    Draw object discs centred at ``points`` (K, 2) into a (40, 40) float32 image.
+def _draw(padded, points):
+    """Stamp discs centred at ``points`` (K, 2) into a padded flat image (max blend)."""
+    u = points[:, 0] / PIXEL
+    v = (paper.TABLE_SIZE[1] - points[:, 1]) / PIXEL
+    col, row = np.floor(u), np.floor(v)
+    phase_u = ((u - col) * PHASES).astype(np.int64)
+    phase_v = ((v - row) * PHASES).astype(np.int64)
+    col = np.clip(col.astype(np.int64), -1, SIZE) + _PAD
+    row = np.clip(row.astype(np.int64), -1, SIZE) + _PAD
+    index = (row * _PADDED + col)[:, None] + _FLAT_OFFSETS[None, :]
+    np.maximum.at(padded, index, _STAMPS[phase_u * PHASES + phase_v])
 
-    Pixels take the maximum over discs, so overlapping discs never exceed 1.
-    """
-    if image is None:
-        image = np.zeros((SIZE, SIZE), dtype=np.float32)
-    points = np.asarray(points, dtype=np.float64).reshape(-1, 2)
-    if not len(points):
-        return image
-    x, y = points[:, 0], points[:, 1]
-    top = paper.TABLE_SIZE[1]
-    cols = np.floor(x / PIXEL).astype(np.int64)[:, None, None] + _OFFSETS[None, None, :]
-    rows = np.floor((top - y) / PIXEL).astype(np.int64)[:, None, None] + _OFFSETS[None, :, None]
-    centre_x = (cols + 0.5) * PIXEL
-    centre_y = top - (rows + 0.5) * PIXEL
-    distance = np.hypot(centre_x - x[:, None, None], centre_y - y[:, None, None])
-    value = np.clip((paper.OBJECT_RADIUS - distance) / PIXEL + 0.5, 0.0, 1.0)
-    inside = (rows >= 0) & (rows < SIZE) & (cols >= 0) & (cols < SIZE) & (value > 0)
-    flat = image.reshape(-1)
-    np.maximum.at(flat, (rows * SIZE + cols)[inside], value[inside].astype(np.float32))
-    return image
+
+def _image(padded):
+    image = padded.reshape(_PADDED, _PADDED)[_PAD:_PAD + SIZE, _PAD:_PAD + SIZE]
+    return np.ascontiguousarray(image)
 
 
 def snapshot(positions):
     """Return the image of objects at ``positions`` (K, 2): object arrangement's observation."""
-    return draw_discs(positions)
+    padded = np.zeros(_PADDED * _PADDED, dtype=np.float32)
+    _draw(padded, np.asarray(positions, dtype=np.float64).reshape(-1, 2))
+    return _image(padded)
 
 
 def long_exposure(paths):
     """Return the long-exposure image of every puck's path, a list of (M, 2) arrays."""
-    image = np.zeros((SIZE, SIZE), dtype=np.float32)
+    padded = np.zeros(_PADDED * _PADDED, dtype=np.float32)
     for path in paths:
-        draw_discs(_thin(np.asarray(path, dtype=np.float64)), image)
-    return image
+        _draw(padded, _thin(np.asarray(path, dtype=np.float64)))
+    return _image(padded)

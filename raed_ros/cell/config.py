@@ -79,9 +79,9 @@ def validate_config(config):
         _positive_int(config, name)
     for name in ('servo_gain', 'collision_slop', 'moved_threshold', 'duration_s'):
         _positive_number(config, name)
-    if not isinstance(config.arm_self_collision, bool):
-        raise ValueError(f'cell.arm_self_collision: must be a bool, '
-                         f'got {config.arm_self_collision!r}')
+    for name in ('arm_self_collision',):
+        if not isinstance(getattr(config, name), bool):
+            raise ValueError(f'cell.{name}: must be a bool, got {getattr(config, name)!r}')
     if config.servo_gain * config.dt >= 1.0:
         raise ValueError(f'cell.servo_gain: gain x step must be < 1 for a stable servo, '
                          f'got {config.servo_gain} x {config.dt}')
@@ -89,6 +89,7 @@ def validate_config(config):
     if abs(steps - round(steps)) > 1e-9 or int(round(steps)) % 2:
         raise ValueError(f'cell.hz: duration_s x hz must be an even whole number of steps '
                          f'(two controller stages), got {steps}')
-    if int(round(steps)) % config.trajectory_samples:
-        raise ValueError(f'cell.trajectory_samples: must divide the {int(round(steps))} '
-                         f'steps of an episode, got {config.trajectory_samples}')
+    if int(round(steps)) % config.trajectory_samples or config.trajectory_samples % 2:
+        raise ValueError(f'cell.trajectory_samples: must be even (whole samples in each '
+                         f'controller stage) and divide the {int(round(steps))} steps of an '
+                         f'episode, got {config.trajectory_samples}')

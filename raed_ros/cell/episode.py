@@ -14,13 +14,14 @@ import numpy as np
 from raed_ros.cell import camera
 from raed_ros.cell.config import CellConfig
 from raed_ros.cell.distraction import Distraction, validate_distraction
-from raed_ros.cell.physics import cp, World
+from raed_ros.cell.physics import World
 from raed_ros.cell.scenarios import scenario_spec, validate_controllers
 
 
 # How often (in steps) to test whether an episode has settled for good; a
-# test costs ~5 us, so every 0.25 s at 100 Hz keeps it under 1% of an episode.
-SETTLE_CHECK_STEPS = 25
+# test costs ~5 us, so every 0.2 s at 100 Hz keeps it under 1% of an episode.
+# A multiple of the default trajectory stride (10 steps).
+SETTLE_CHECK_STEPS = 20
 
 
 @dataclasses.dataclass
@@ -41,38 +42,31 @@ class Episode:
     ground_truth: GroundTruth
 
 
-def _record_until_settled(world, steps):
+def _run_stage(world, steps, stride, paths, final):
     """
-    Record every body after each of ``steps`` steps, stopping early once settled.
+    Step one controller stage, appending object positions to ``paths``.
 
-    After :meth:`World.settled` no object moves again, so the remaining rows
-    repeat the last one: bit for bit what stepping on would record for the
-    objects (the arm's rows are then frozen too, but the arm is never observed).
+    ``stride`` 1 records every step (air hockey's long exposure), else every
+    ``stride`` steps. In the ``final`` stage the world is checked every
+    SETTLE_CHECK_STEPS: once settled (:meth:`World.settled`) no object moves
+    again, so the remaining records repeat the last one, bit for bit what
+    stepping on would record. (An earlier stage runs in full: the next stage
+    starts from the arm's exact state.)
     """
-    chunks, done = [], 0
+    done, count = 0, len(world.objects)
+    every = stride * max(1, SETTLE_CHECK_STEPS // stride)
     while done < steps:
-        count = min(SETTLE_CHECK_STEPS, steps - done)
-        chunks.append(world.step_recording(count))
-        done += count
-        if done < steps and world.settled():
-            chunks.append(np.repeat(chunks[-1][-1:], steps - done, axis=0))
-            break
-    return np.concatenate(chunks)
-
-
-def _record_every(world, steps, stride, paths):
-    """Step ``steps`` times, appending each object's position every ``stride`` steps."""
-    step, get, space, dt = cp.cpSpaceStep, cp.cpBodyGetPosition, world.space, world.config.dt
-    pairs = list(zip(world.objects, paths))
-    for _ in range(steps // stride):
-        for _ in range(stride):
-            step(space, dt)
-        for body, out in pairs:
-            out.append(get(body))
-
-
-def _as_array(path):
-    return np.array([(p.x, p.y) for p in path], dtype=np.float64)
+        chunk = min(every, steps - done)
+        if stride == 1:
+            paths.append(world.step_recording(chunk))
+        else:
+            for _ in range(chunk // stride):
+                world.step(stride)
+                paths.append(world.object_positions().reshape(1, count, 2))
+        done += chunk
+        if final and done < steps and world.settled():
+            paths.append(np.repeat(paths[-1][-1:], (steps - done) // stride, axis=0))
+            return
 
 
 def simulate(scenario, controller, distraction, config):
@@ -86,20 +80,21 @@ def simulate(scenario, controller, distraction, config):
     steps = config.steps
     stride = steps // config.trajectory_samples
     with World(scenario, config, distraction) as world:
-        starts = world.object_positions()
-        if scenario == 'air_hockey':
-            world.set_targets(controller)
-            recorded = _record_until_settled(world, steps)[:, len(world.links):]
-            return [np.concatenate([starts[i:i + 1], recorded[:, i]])
-                    for i in range(len(starts))], 1
-        paths = [[cp.cpBodyGetPosition(body)] for body in world.objects]
-        half = steps // 2
-        dim = spec.controller_dim // 2
-        world.set_targets(controller[:dim])
-        _record_every(world, half, stride, paths)
-        world.set_targets(controller[dim:])
-        _record_every(world, steps - half, stride, paths)
-        return [_as_array(p) for p in paths], stride
+        paths = [world.object_positions()[None]]
+        stages = [controller]
+        if scenario == 'object_arrangement':
+            dim = spec.controller_dim // 2
+            stages = [controller[:dim], controller[dim:]]
+        else:
+            stride = 1
+        done = 0
+        for index, stage in enumerate(stages):
+            world.set_targets(stage)
+            stage_steps = steps // len(stages) if index < len(stages) - 1 else steps - done
+            _run_stage(world, stage_steps, stride, paths, final=index == len(stages) - 1)
+            done += stage_steps
+        recorded = np.concatenate(paths)
+        return [recorded[:, i] for i in range(recorded.shape[1])], stride
 
 
 def _outcome(scenario, paths, path_stride, distraction, config):

@@ -61,7 +61,10 @@ SETTLED_ERROR = 1e-5
 SETTLED_SPIN = 1e-4
 SETTLED_CLEARANCE = 0.01
 ALL_CATEGORIES = 0xFFFFFFFF
-_POSITIONS = pymunk.batch.BodyFields.POSITION.value
+_IDS_AND_POSITIONS = (pymunk.batch.BodyFields.BODY_ID | pymunk.batch.BodyFields.POSITION).value
+# Body ids (Chipmunk user data) tell the objects apart in batched reads, so
+# they never depend on Chipmunk's internal body order.
+OBJECT_ID_BASE = 100
 _GET_BODIES = ffi.addressof(cp, 'pmSpaceBodyGetIteratorFuncBatched')
 
 
@@ -96,7 +99,9 @@ class World:
         self._add_walls()
         self.links, self.servos = self._add_arm()
         self.targets = [0.0] * len(self.servos)
-        self.objects = [self._add_object(start) for start in self.spec.object_starts]
+        self.objects = []
+        for start in self.spec.object_starts:
+            self._add_object(start)
         if scenario == 'object_arrangement':
             for body in self.objects:
                 self._add_damping(body, paper.ARRANGEMENT_LINEAR_DAMPING)
@@ -141,6 +146,7 @@ class World:
             body = cp.cpBodyNew(mass, cp.cpMomentForBox(mass, length, thickness))
             cp.cpBodySetPosition(body, (joint_x + length / 2, base_y))
             cp.cpSpaceAddBody(self.space, body)
+            cp.cpBodySetUserData(body, ffi.cast('void *', len(links) + 1))
             self._bodies.append(body)
             self._shape(cp.cpBoxShapeNew(body, length, thickness, 0.0), group)
             self.link_shapes.append(self._shapes[-1])
@@ -162,9 +168,11 @@ class World:
         body = cp.cpBodyNew(mass, cp.cpMomentForCircle(mass, 0.0, radius, (0.0, 0.0)))
         cp.cpBodySetPosition(body, tuple(position))
         cp.cpBodySetVelocity(body, tuple(velocity))
+        cp.cpBodySetUserData(body, ffi.cast('void *', OBJECT_ID_BASE + len(self.objects)))
         cp.cpSpaceAddBody(self.space, body)
         self._bodies.append(body)
         self._shape(cp.cpCircleShapeNew(body, radius, (0.0, 0.0)))
+        self.objects.append(body)
         return body
 
     def _add_damping(self, body, linear_damping):
@@ -180,7 +188,7 @@ class World:
             cp.cpBodySetVelocity(self.objects[distraction.object_index],
                                  tuple(distraction.velocity))
         else:
-            self.objects.append(self._add_object(distraction.position, distraction.velocity))
+            self._add_object(distraction.position, distraction.velocity)
 
     # --- running ----------------------------------------------------------
     def set_targets(self, controller_stage):
@@ -202,10 +210,16 @@ class World:
             velocity = cp.cpBodyGetVelocity(body)
             if velocity.x != 0.0 or velocity.y != 0.0 or cp.cpBodyGetAngularVelocity(body):
                 return False
+        return self._arm_settled() and self._arm_clear()
+
+    def _arm_settled(self):
         for body, angle, target in zip(self.links, self.joint_angles(), self.targets):
             if abs(angle - target) > SETTLED_ERROR \
                     or abs(cp.cpBodyGetAngularVelocity(body)) > SETTLED_SPIN:
                 return False
+        return True
+
+    def _arm_clear(self):
         reach = paper.OBJECT_RADIUS + SETTLED_CLEARANCE
         for body in self.objects:
             centre = cp.cpBodyGetPosition(body)
@@ -222,24 +236,31 @@ class World:
 
     def step_recording(self, steps):
         """
-        Advance ``steps`` steps and return every dynamic body's position after each.
+        Advance ``steps`` steps and return every object's position after each.
 
-        Returns (steps, n_bodies, 2) float64, bodies in :meth:`bodies` order. One
-        C call per step copies all positions, cheaper than one call per body.
+        Returns (steps, n_objects, 2) float64 in :attr:`objects` order. One C
+        call per step copies all bodies' positions, cheaper than one per object.
         """
-        array = cp.pmFloatArrayNew(0)
+        floats, ints = cp.pmFloatArrayNew(0), cp.pmIntArrayNew(0)
         data = ffi.new('pmBatchedData *')
-        data.fields = _POSITIONS
-        data.floatArray = array
+        data.fields = _IDS_AND_POSITIONS
+        data.floatArray = floats
+        data.intArray = ints
         step, each, space, dt = cp.cpSpaceStep, cp.cpSpaceEachBody, self.space, self.config.dt
         try:
             for _ in range(steps):
                 step(space, dt)
                 each(space, _GET_BODIES, data)
-            flat = np.frombuffer(ffi.buffer(array.arr, 8 * array.num), dtype=np.float64).copy()
+            positions = np.frombuffer(ffi.buffer(floats.arr, 8 * floats.num), dtype=np.float64)
+            ids = np.frombuffer(ffi.buffer(ints.arr, 8 * ints.num), dtype=np.uint64)
+            positions = positions.reshape(-1, 2)
+            out = np.empty((steps, len(self.objects), 2))
+            for index in range(len(self.objects)):
+                out[:, index] = positions[ids == OBJECT_ID_BASE + index]
         finally:
-            cp.pmFloatArrayFree(array)
-        return flat.reshape(steps, len(self._bodies), 2)
+            cp.pmFloatArrayFree(floats)
+            cp.pmIntArrayFree(ints)
+        return out
 
     # --- reading ----------------------------------------------------------
     def bodies(self):

@@ -9,6 +9,7 @@ process with no pool.
 
 import multiprocessing
 import os
+import time
 import weakref
 
 import numpy as np
@@ -52,9 +53,11 @@ def _unpack(packed, distractions):
 
 
 def run_chunk(scenario, config, controllers, distractions):
-    """Run validated episodes one after the other and pack the results (worker entry)."""
-    return _pack([run_validated(scenario, c, d, config)
-                  for c, d in zip(controllers, distractions)])
+    """Run validated episodes one after the other; return (packed results, CPU seconds)."""
+    started = time.process_time()
+    packed = _pack([run_validated(scenario, c, d, config)
+                    for c, d in zip(controllers, distractions)])
+    return packed, time.process_time() - started
 
 
 def _run_chunk_args(args):
@@ -88,6 +91,9 @@ class Simulator:
         self._pool = None
         self._finalizer = None
         self._closed = False
+        # CPU seconds the episodes of the last evaluate() took, summed over
+        # workers: with wall time it shows how much a loaded machine slowed it.
+        self.last_cpu_s = 0.0
         if workers > 1:
             # spawn, not fork: the caller may hold torch / ROS threads that a
             # forked child would inherit in a locked state.
@@ -114,19 +120,21 @@ class Simulator:
                              f'got {len(distractions)}')
         for i, distraction in enumerate(distractions):
             validate_distraction(self.scenario, distraction, field=f'distractions[{i}]')
+        self.last_cpu_s = 0.0
         if count == 0:
             return []
         if self._pool is None:
-            return _unpack(run_chunk(self.scenario, self.config, array, distractions),
-                           distractions)
+            packed, self.last_cpu_s = run_chunk(self.scenario, self.config, array, distractions)
+            return _unpack(packed, distractions)
         chunks = min(count, self.workers * CHUNKS_PER_WORKER)
         bounds = np.linspace(0, count, chunks + 1).astype(int)
         jobs = [(self.scenario, self.config, array[a:b], distractions[a:b])
                 for a, b in zip(bounds[:-1], bounds[1:]) if b > a]
         episodes = []
-        for (_, _, _, chunk_distractions), packed in zip(
+        for (_, _, _, chunk_distractions), (packed, cpu_s) in zip(
                 jobs, self._pool.imap(_run_chunk_args, jobs)):
             episodes.extend(_unpack(packed, chunk_distractions))
+            self.last_cpu_s += cpu_s
         return episodes
 
     def close(self):
