@@ -69,9 +69,10 @@ class RosWorld:
                             + '\n'.join(self.lines[-60:]))
             self.executor.spin_once(timeout_sec=0.05)
 
-    def launch(self, commands, main=launcher.MAIN_NODE):
+    def launch(self, commands, main=launcher.MAIN_NODE, env=None):
         """Start node processes in this world; they are stopped at teardown."""
-        graph = launcher.ProcessGraph(commands, env=self.env, sink=self.lines.append, main=main)
+        graph = launcher.ProcessGraph(commands, env=dict(self.env, **(env or {})),
+                                      sink=self.lines.append, main=main)
         self.graphs.append(graph)
         return graph.start()
 

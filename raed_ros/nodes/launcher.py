@@ -70,6 +70,7 @@ class ProcessGraph:
                 self.commands[name], env=self.env, stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
             self.processes[name] = process
+            self.sink(f'[raed cell] started {name} (pid {process.pid})')
             thread = threading.Thread(target=self._pump, args=(name, process), daemon=True)
             thread.start()
             self._threads.append(thread)
