@@ -54,9 +54,9 @@ class RosWorld:
         self.executor = SingleThreadedExecutor(context=self.context)
         return self
 
-    def node(self, name):
+    def node(self, name, namespace=None):
         """Create a test node in this world."""
-        node = rclpy.create_node(name, context=self.context)
+        node = rclpy.create_node(name, context=self.context, namespace=namespace)
         self.executor.add_node(node)
         return node
 

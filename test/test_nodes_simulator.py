@@ -6,7 +6,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
 from raed_ros.cell import Distraction, draw_distraction, GroundTruth, Simulator
-from raed_ros.nodes import convert, qos, topics
+from raed_ros.nodes import convert, launcher, qos, topics
 from sensor_msgs.msg import Image, JointState, PointCloud2
 from test_nodes_harness import node_command
 
@@ -21,9 +21,9 @@ STARTUP_S = 90.0
 class Client:
     """Plays the AURORA node: sends controller targets, keeps the results by episode."""
 
-    def __init__(self, world):
+    def __init__(self, world, namespace=None):
         self.world = world
-        self.node = world.node('test_client')
+        self.node = world.node('test_client', namespace)
         self.commands = self.node.create_publisher(JointState, topics.CONTROLLER_TARGETS,
                                                    qos.EPISODE)
         self.images, self.truths, self.applied = {}, {}, {}
@@ -60,10 +60,11 @@ class Client:
                               timeout_s, f'results of episodes {ids}')
 
 
-def simulator(parameters=None):
+def simulator(parameters=None, namespace=None):
     base = {'scenario': SCENARIO, 'stochasticity': 1.0, 'seed': SEED, 'workers': 1}
     base.update(parameters or {})
-    return node_command('simulator_node', base)
+    return launcher.module_command('simulator_node') + launcher.node_arguments(
+        None, base, namespace)
 
 
 def test_graph_episodes_equal_in_process_episodes_and_bad_targets_are_dropped(ros_world):
@@ -110,12 +111,15 @@ def test_graph_episodes_equal_in_process_episodes_and_bad_targets_are_dropped(ro
     assert world.graphs[0].processes['simulator_node'].poll() is None
 
 
-def test_without_distraction_node_the_cell_runs_distraction_free(ros_world):
+def test_without_distraction_node_the_cell_runs_distraction_free_in_its_namespace(ros_world):
     world = ros_world
-    world.launch({'simulator_node': simulator({'distraction_wait_s': 0.5})},
+    world.launch({'simulator_node': simulator({'distraction_wait_s': 0.5}, '/cell_a')},
                  main='simulator_node')
-    client = Client(world)
+    outsider = Client(world)                  # same topic names, outside the namespace
+    client = Client(world, '/cell_a')
     client.wait_matched(1)
+    assert client.commands.topic_name == '/cell_a/controller_targets'
+    assert outsider.commands.get_subscription_count() == 0
     ids = client.send(np.full((3, 4), 0.4))
     client.wait_results(ids)
     more = client.send(np.full((2, 4), 0.6), first_id=10)
