@@ -52,14 +52,16 @@ WALL_THICKNESS = 1.0
 # turns by < 0.005 rad, so the damping stays along x and y.
 DAMPER_REACH = 1000.0
 ARM_GROUP = 1
-# "Settled" (see World.settled): every joint within this of its target (rad)
-# and turning slower than SETTLED_SPIN (rad/s), every object at exact rest and
-# at least SETTLED_CLEARANCE (table units) from every link. Then the arm's
-# remaining motion (< 1.5 x 4 x 1e-5 units) can never reach an object, so the
-# rest of the episode changes no object position: not one bit.
-SETTLED_ERROR = 1e-5
-SETTLED_SPIN = 1e-4
-SETTLED_CLEARANCE = 0.01
+# "Settled" (see World.settled): every joint within SETTLED_ERROR of its target
+# (rad) and turning slower than SETTLED_SPIN (rad/s), every object at exact rest
+# and at least SETTLED_CLEARANCE (table units) from every link. The servo is
+# first order (joint speed = gain x error, no overshoot once torque is not
+# saturated), so no arm point moves further than 1.5 x 4 x 1e-3 = 0.006 units:
+# it can never reach an object and the rest of the episode changes no object
+# position, not one bit (test_settling_shortcut_leaves_outcomes_unchanged).
+SETTLED_ERROR = 1e-3
+SETTLED_SPIN = 1e-2
+SETTLED_CLEARANCE = 0.02
 ALL_CATEGORIES = 0xFFFFFFFF
 _IDS_AND_POSITIONS = (pymunk.batch.BodyFields.BODY_ID | pymunk.batch.BodyFields.POSITION).value
 # Body ids (Chipmunk user data) tell the objects apart in batched reads, so
