@@ -22,6 +22,8 @@ from rclpy.executors import SingleThreadedExecutor
 # Domain ids usable on Linux without port clashes (ROS 2 docs: 0-101).
 DOMAIN_IDS = range(1, 101)
 _used_domains = set()
+# A test's children get this long to exit cleanly at teardown before SIGTERM / SIGKILL.
+TEARDOWN_GRACE_S = 15.0
 
 
 def fresh_domain_id():
@@ -81,9 +83,10 @@ class RosWorld:
         return any(text in line for line in list(self.lines))
 
     def close(self):
-        """Stop every child and shut the context down."""
+        """Stop every child (within bounded graces) and shut the context down."""
+        deadline = time.monotonic() + TEARDOWN_GRACE_S
         for graph in self.graphs:
-            graph.stop()
+            graph.stop(hurry=lambda: time.monotonic() > deadline)
         if self.executor is not None:
             self.executor.shutdown(timeout_sec=1.0)
         if self.context.ok():
@@ -123,6 +126,7 @@ def test_children_are_killed_even_when_they_ignore_signals(ros_world, monkeypatc
                 'signal.signal(signal.SIGTERM, signal.SIG_IGN)\n'
                 'print("up", flush=True)\n'
                 'time.sleep(600)\n']
+    monkeypatch.setattr(launcher, 'MAIN_GRACE_S', 0.5)
     monkeypatch.setattr(launcher, 'SIGINT_GRACE_S', 0.5)
     monkeypatch.setattr(launcher, 'SIGTERM_GRACE_S', 0.5)
     graph = ros_world.launch({'aurora_node': stubborn})

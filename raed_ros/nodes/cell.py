@@ -83,6 +83,10 @@ def main(args):
                               distraction_node=not args.no_distraction_node)
     stop = StopFlag().install()
     with launcher.ProcessGraph(commands) as graph:
+        graph.hurry = stop.repeated
         status = graph.wait(args.timeout, stop=lambda: bool(stop))
+        if status == 130:
+            print('raed cell: stopping; aurora_node writes its checkpoint after the step it '
+                  'is in (Ctrl-C again to kill now)', flush=True)
     print(f'raed cell: finished with status {status}; run directory {out_dir}', flush=True)
     return status

@@ -11,7 +11,6 @@ AURORA carries on without it.
 """
 
 import dataclasses
-import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from raed_ros.nodes import convert, qos, runtime, topics
@@ -39,6 +38,7 @@ class EpisodeClient:
         self.applied = node.create_subscription(DiagnosticArray, topics.APPLIED_DISTRACTION,
                                                 self.on_applied, qos.EPISODE)
         self.outstanding = set()
+        self.completed = 0
         self.observations, self.ground_truths, self.distractions = {}, {}, {}
 
     def wait_for_graph(self):
@@ -61,6 +61,7 @@ class EpisodeClient:
             self.node.get_logger().warning(f'dropped observation: {error}')
             return
         self.observations[episode_id] = observation
+        self._count(episode_id)
 
     def on_truth(self, msg):
         """Keep the ground truth of an outstanding episode; drop anything else."""
@@ -71,6 +72,7 @@ class EpisodeClient:
             self.node.get_logger().warning(f'dropped ground truth: {error}')
             return
         self.ground_truths[episode_id] = truth
+        self._count(episode_id)
 
     def on_applied(self, msg):
         """Keep the distraction an outstanding episode ran with; drop anything else."""
@@ -81,6 +83,7 @@ class EpisodeClient:
             self.node.get_logger().warning(f'dropped applied distraction: {error}')
             return
         self.distractions[episode_id] = distraction
+        self._count(episode_id)
 
     def _check(self, episode_id, received):
         if episode_id not in self.outstanding:
@@ -92,8 +95,12 @@ class EpisodeClient:
         return (episode_id in self.observations and episode_id in self.ground_truths
                 and episode_id in self.distractions)
 
+    def _count(self, episode_id):
+        if self._has_result(episode_id):
+            self.completed += 1
+
     def _complete(self):
-        return all(self._has_result(e) for e in self.outstanding)
+        return self.completed == len(self.outstanding)
 
     def evaluate(self, episode_ids, controllers):
         """
@@ -104,6 +111,7 @@ class EpisodeClient:
         """
         episode_ids = [int(e) for e in episode_ids]
         self.outstanding = set(episode_ids)
+        self.completed = 0
         self.observations, self.ground_truths, self.distractions = {}, {}, {}
         todo = list(zip(episode_ids, controllers))
         for attempt in range(self.params['max_resends'] + 1):
@@ -121,12 +129,6 @@ class EpisodeClient:
         result = (done, [self.observations[e] for e in done],
                   [dataclasses.replace(self.ground_truths[e], distraction=self.distractions[e])
                    for e in done])
-        self.outstanding = set()
+        self.outstanding, self.completed = set(), 0
         self.observations, self.ground_truths, self.distractions = {}, {}, {}
         return result
-
-    def idle(self, seconds):
-        """Spin for ``seconds`` so late or stray results are seen (and dropped)."""
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline and not self.stop:
-            self.executor.spin_once(timeout_sec=runtime.SPIN_SLICE_S)

@@ -17,8 +17,11 @@ import time
 
 NODES = ('simulator_node', 'distraction_node', 'aurora_node')
 MAIN_NODE = 'aurora_node'
-# Grace periods of the stop sequence, seconds.
+# Grace periods of the stop sequence, seconds. The main node finishes the step
+# it is in before it checkpoints, and a training step can take minutes, so it
+# gets a long grace; a second stop request (hurry) cuts every grace short.
 SIGINT_GRACE_S = 20.0
+MAIN_GRACE_S = 900.0
 SIGTERM_GRACE_S = 5.0
 
 
@@ -59,6 +62,7 @@ class ProcessGraph:
         self.env = child_environment(env)
         self.sink = sink or (lambda line: print(line, flush=True))
         self.main = main
+        self.hurry = None        # callable: True once a second stop request came
         self.processes = {}
         self._threads = []
 
@@ -105,26 +109,38 @@ class ProcessGraph:
                 return 124
             time.sleep(0.1)
 
-    def stop(self):
-        """Stop every child still running: SIGINT, SIGTERM, then SIGKILL."""
-        order = [self.main] + [n for n in self.processes if n != self.main]
-        for signum, grace in ((signal.SIGINT, SIGINT_GRACE_S),
-                              (signal.SIGTERM, SIGTERM_GRACE_S), (signal.SIGKILL, None)):
-            alive = [self.processes[n] for n in order
-                     if n in self.processes and self.processes[n].poll() is None]
-            if not alive:
-                break
+    def stop(self, hurry=None):
+        """
+        Stop every child still running: SIGINT, SIGTERM, then SIGKILL.
+
+        The main node is stopped first and given ``MAIN_GRACE_S`` to write its
+        checkpoint; ``hurry()`` returning True (say, a second Ctrl-C) skips
+        the remaining grace periods.
+        """
+        hurry = hurry or (lambda: False)
+        peers = [n for n in self.processes if n != self.main]
+        main = [self.main] if self.main in self.processes else []
+        stages = [(main, signal.SIGINT, MAIN_GRACE_S),
+                  (peers, signal.SIGINT, SIGINT_GRACE_S),
+                  (main + peers, signal.SIGTERM, SIGTERM_GRACE_S),
+                  (main + peers, signal.SIGKILL, 5.0)]
+        for names, signum, grace in stages:
+            alive = [self.processes[n] for n in names if self.processes[n].poll() is None]
             for process in alive:
                 try:
                     process.send_signal(signum)
                 except ProcessLookupError:
                     pass
-            deadline = time.monotonic() + (grace or 5.0)
-            for process in alive:
-                try:
-                    process.wait(timeout=max(0.0, deadline - time.monotonic()))
-                except subprocess.TimeoutExpired:
-                    pass
+            deadline = time.monotonic() + grace
+            while any(p.poll() is None for p in alive) and time.monotonic() < deadline:
+                if hurry() and signum != signal.SIGKILL:
+                    break
+                time.sleep(0.05)
+        for process in self.processes.values():
+            try:
+                process.wait(timeout=5.0)
+            except subprocess.TimeoutExpired:
+                pass
         for thread in self._threads:
             thread.join(timeout=2.0)
 
@@ -134,5 +150,5 @@ class ProcessGraph:
 
     def __exit__(self, *exc):
         """Stop the graph whatever happened."""
-        self.stop()
+        self.stop(self.hurry)
         return False

@@ -31,6 +31,7 @@ class StopFlag:
     def __init__(self):
         self._event = threading.Event()
         self.signal_name = None
+        self.count = 0
 
     def install(self):
         """Route SIGINT and SIGTERM to this flag."""
@@ -40,7 +41,12 @@ class StopFlag:
 
     def _handle(self, signum, _frame):
         self.signal_name = signal.Signals(signum).name
+        self.count += 1
         self._event.set()
+
+    def repeated(self):
+        """Return True once a second signal arrived (the user insists)."""
+        return self.count > 1
 
     def request(self):
         """Request a stop from code (for instance when the run is done)."""

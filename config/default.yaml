@@ -1,0 +1,26 @@
+# `make run`: one AURORA run through the ROS 2 graph (`raed cell`), sized to finish in a
+# few minutes on a 2-core CPU machine. Air hockey (Sec. 4.2), RAED, environment
+# stochasticity 0.5 (Sec. 4.2: the random puck appears in any given simulation with 50%
+# probability). Everything not set here is the paper's value (raed_ros/paper.py, Tables 1,
+# 4, 5). The paper's full budget (Table 1: 15000 iterations) takes days here.
+/**:
+  ros__parameters:
+    scenario: air_hockey
+    method: raed
+    stochasticity: 0.5
+    seed: 0
+    aurora:
+      # 20 iterations of Table 1's 256 controllers, with Table 1's training schedule
+      # (first at iteration 10, then every 10): two trainings.
+      iterations: 20
+      # Table 1's target of 8000 cannot be approached by 20 x 256 episodes; 1000 lets the
+      # threshold L steer the size within the run. l_alpha is scaled so the largest
+      # relative step alpha * target stays Table 1's 0.04 (see raed_ros/aurora/config.py).
+      target_size: 1000
+      l_alpha: 4.0e-05
+    training:
+      # Table 4 allows 5000 epochs on the whole collection; RAED-LARGE (Table 3) costs
+      # ~10 ms per sample and epoch on 2 CPU cores, so each training here sees at most 512
+      # samples for at most 10 epochs (about a minute).
+      max_epochs: 10
+      max_train_samples: 512
