@@ -91,19 +91,20 @@ def test_heavy_objects_move_only_when_pushed():
     assert outcomes == {True, False}
 
 
-def test_linear_damping_matches_box2d_per_step_factor():
+@pytest.mark.parametrize('native_stepping', [True, False])
+def test_linear_damping_matches_box2d_per_step_factor(native_stepping):
     # Table 5 linear damping 1.8: Box2D scales velocity by 1 / (1 + 1.8 dt) each step.
     distraction = Distraction('force', 1, (0.0, 10.0), paper.ARRANGEMENT_OBJECT_STARTS[1],
                               (-0.5, 0.0))
-    with World('object_arrangement', CONFIG, distraction) as world:
+    config = CellConfig(native_stepping=native_stepping)
+    with World('object_arrangement', config, distraction) as world:
         body = world.objects[1]
         world.step(1)
         before = cp.cpBodyGetVelocity(body).x
         world.step(50)
         after = cp.cpBodyGetVelocity(body).x
     factor = 1.0 / (1.0 + paper.ARRANGEMENT_LINEAR_DAMPING * CONFIG.dt)
-    # Not exact: the far-anchored damping springs tilt by (displacement / 1000) rad.
-    assert after == pytest.approx(before * factor ** 50, rel=1e-6)
+    assert after == pytest.approx(before * factor ** 50, rel=1e-12)
 
 
 @pytest.mark.parametrize('speed', [0.05, 0.01])

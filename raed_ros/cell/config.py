@@ -42,6 +42,10 @@ class CellConfig:
     # not joined directly). Off: pymunk multiplies restitutions, so arm-arm
     # contacts would bounce with 0.8 where Box2D gives 0 (docs/CELL.md).
     arm_self_collision: bool = False
+    # Step with the compiled loop of raed_ros.cell.native when a C compiler is
+    # available (~30% faster). It makes the very same Chipmunk calls, so the
+    # outcome is bit-identical either way (test_cell_native.py).
+    native_stepping: bool = True
     # Simulated seconds per episode (Table 5, "Simulation Duration").
     duration_s: float = paper.SIMULATION_DURATION_S
 
@@ -79,7 +83,7 @@ def validate_config(config):
         _positive_int(config, name)
     for name in ('servo_gain', 'collision_slop', 'moved_threshold', 'duration_s'):
         _positive_number(config, name)
-    for name in ('arm_self_collision',):
+    for name in ('arm_self_collision', 'native_stepping'):
         if not isinstance(getattr(config, name), bool):
             raise ValueError(f'cell.{name}: must be a bool, got {getattr(config, name)!r}')
     if config.servo_gain * config.dt >= 1.0:

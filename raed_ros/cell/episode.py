@@ -42,31 +42,25 @@ class Episode:
     ground_truth: GroundTruth
 
 
-def _run_stage(world, steps, stride, paths, final):
+def _run_stage(world, steps, stride, final):
     """
-    Step one controller stage, appending object positions to ``paths``.
+    Step one controller stage, recording object positions every ``stride`` steps.
 
-    ``stride`` 1 records every step (air hockey's long exposure), else every
-    ``stride`` steps. In the ``final`` stage the world is checked every
-    SETTLE_CHECK_STEPS: once settled (:meth:`World.settled`) no object moves
-    again, so the remaining records repeat the last one, bit for bit what
-    stepping on would record. (An earlier stage runs in full: the next stage
-    starts from the arm's exact state.)
+    In the ``final`` stage the world is checked every SETTLE_CHECK_STEPS: once
+    settled (:meth:`World.settled`) no object moves again, so the caller pads
+    the records with the last one, bit for bit what stepping on would record.
+    An earlier stage always runs in full, so the next starts from the arm's
+    exact state. Returns the number of records skipped.
     """
-    done, count = 0, len(world.objects)
+    done = 0
     every = stride * max(1, SETTLE_CHECK_STEPS // stride)
     while done < steps:
         chunk = min(every, steps - done)
-        if stride == 1:
-            paths.append(world.step_recording(chunk))
-        else:
-            for _ in range(chunk // stride):
-                world.step(stride)
-                paths.append(world.object_positions().reshape(1, count, 2))
+        world.step_recording(chunk, stride)
         done += chunk
         if final and done < steps and world.settled():
-            paths.append(np.repeat(paths[-1][-1:], (steps - done) // stride, axis=0))
-            return
+            return (steps - done) // stride
+    return 0
 
 
 def simulate(scenario, controller, distraction, config):
@@ -80,21 +74,25 @@ def simulate(scenario, controller, distraction, config):
     steps = config.steps
     stride = steps // config.trajectory_samples
     with World(scenario, config, distraction) as world:
-        paths = [world.object_positions()[None]]
+        starts = world.object_positions()[None]
         stages = [controller]
         if scenario == 'object_arrangement':
             dim = spec.controller_dim // 2
             stages = [controller[:dim], controller[dim:]]
         else:
             stride = 1
-        done = 0
+        done, skipped = 0, 0
         for index, stage in enumerate(stages):
             world.set_targets(stage)
             stage_steps = steps // len(stages) if index < len(stages) - 1 else steps - done
-            _run_stage(world, stage_steps, stride, paths, final=index == len(stages) - 1)
+            skipped = _run_stage(world, stage_steps, stride, final=index == len(stages) - 1)
             done += stage_steps
-        recorded = np.concatenate(paths)
-        return [recorded[:, i] for i in range(recorded.shape[1])], stride
+        recorded = world.recorded_positions()
+    parts = [starts, recorded]
+    if skipped:
+        parts.append(np.repeat(recorded[-1:], skipped, axis=0))
+    recorded = np.concatenate(parts)
+    return [recorded[:, i] for i in range(recorded.shape[1])], stride
 
 
 def _outcome(scenario, paths, path_stride, distraction, config):

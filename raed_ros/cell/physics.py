@@ -16,12 +16,13 @@ Choices that make Chipmunk behave like the paper's Box2D (Table 5):
   ``(1 - error_bias ** dt) / dt x error``, so ``error_bias = (1 - gain dt) ** (1 / dt)``
   gives ``gain x error``, and its impulse is clamped to ``max torque x dt`` both
   ways like Box2D's motor. It runs inside Chipmunk: no Python per step.
-* Linear damping 1.8 (Table 5, "Scenario 2 Linear Damping"): Box2D scales a
-  body's velocity by ``1 / (1 + c dt)`` each step. Chipmunk has no per-body
-  damping, so two zero-stiffness damped springs per object (x and y axes,
-  anchored 1000 units away so their axes stay put) scale the velocity by
-  ``exp(-damping dt / m)`` per step; ``damping = m ln(1 + c dt) / dt`` makes that
-  Box2D's factor exactly.
+* Linear damping 1.8 (Table 5, "Scenario 2 Linear Damping"): Box2D integrates
+  forces, then scales a body's velocity by ``1 / (1 + c dt)``, before solving
+  contacts. Chipmunk has no per-body damping but a per-body velocity function
+  called at that very point: the objects get one that runs Chipmunk's own
+  update without damping, then applies Box2D's factor. It is compiled C
+  (:mod:`raed_ros.cell.native`) or, without a compiler, a cffi callback doing
+  the same operations.
 * Materials: Chipmunk multiplies the two shapes' friction and elasticity where
   Box2D takes ``sqrt(f1 f2)`` and ``max(e1, e2)``. Every pair that can touch
   (arm-object, object-object, object-wall) is 0.8 / 0.8 in Box2D, so every
@@ -37,6 +38,7 @@ import pymunk
 import pymunk.batch
 
 from raed_ros import paper
+from raed_ros.cell import native
 from raed_ros.cell.scenarios import joint_targets, object_mass, scenario_spec
 
 cp = pymunk.cp
@@ -48,9 +50,6 @@ SHAPE_FRICTION = math.sqrt(paper.OBJECT_FRICTION)
 SHAPE_ELASTICITY = math.sqrt(paper.OBJECT_RESTITUTION)
 # Walls are boxes this thick outside the table, so no fast puck tunnels out.
 WALL_THICKNESS = 1.0
-# Anchor distance of the damping springs: over a 5-unit move the spring axis
-# turns by < 0.005 rad, so the damping stays along x and y.
-DAMPER_REACH = 1000.0
 ARM_GROUP = 1
 # "Settled" (see World.settled): every joint within SETTLED_ERROR of its target
 # (rad) and turning slower than SETTLED_SPIN (rad/s), every object at exact rest
@@ -68,6 +67,22 @@ _IDS_AND_POSITIONS = (pymunk.batch.BodyFields.BODY_ID | pymunk.batch.BodyFields.
 # they never depend on Chipmunk's internal body order.
 OBJECT_ID_BASE = 100
 _GET_BODIES = ffi.addressof(cp, 'pmSpaceBodyGetIteratorFuncBatched')
+# Chipmunk's functions as addresses, for the compiled loop (raed_ros.cell.native).
+_STEP = int(ffi.cast('uintptr_t', ffi.addressof(cp, 'cpSpaceStep')))
+_GET_POSITION = int(ffi.cast('uintptr_t', ffi.addressof(cp, 'cpBodyGetPosition')))
+
+
+def _address(name):
+    return int(ffi.cast('uintptr_t', ffi.addressof(cp, name)))
+
+
+def _configure_native(module):
+    if module is not None:
+        module.lib.raed_set_damping(_address('cpBodyUpdateVelocity'),
+                                    _address('cpBodyGetVelocity'),
+                                    _address('cpBodySetVelocity'),
+                                    paper.ARRANGEMENT_LINEAR_DAMPING)
+    return module
 
 
 def servo_error_bias(gain, dt):
@@ -75,9 +90,17 @@ def servo_error_bias(gain, dt):
     return (1.0 - gain * dt) ** (1.0 / dt)
 
 
-def box2d_damping(mass, linear_damping, dt):
-    """Return the damped-spring damping that scales velocity by 1 / (1 + c dt) per step."""
-    return mass * math.log(1.0 + linear_damping * dt) / dt
+def _damp(body, gravity, dt):
+    cp.cpBodyUpdateVelocity(body, gravity, 1.0, dt)
+    velocity = cp.cpBodyGetVelocity(body)
+    factor = 1.0 / (1.0 + paper.ARRANGEMENT_LINEAR_DAMPING * dt)
+    cp.cpBodySetVelocity(body, (velocity.x * factor, velocity.y * factor))
+
+
+# The Python twin of raed_damped_velocity (raed_ros.cell.native), used when no
+# compiler is available: the same operations in the same order, so the same bits.
+_python_damped_velocity = ffi.callback('void(cpBody *, cpVect, cpFloat, cpFloat)')(
+    lambda body, gravity, damping, dt: _damp(body, gravity, dt))
 
 
 class World:
@@ -93,6 +116,10 @@ class World:
         self.spec = scenario_spec(scenario)
         self.config = config
         self._bodies, self._shapes, self._constraints = [], [], []
+        self._recording = None
+        self._chunks = []
+        self._native = _configure_native(native.load()) if config.native_stepping else None
+        self._native_state = None
         self.space = cp.cpSpaceNew()
         cp.cpSpaceSetGravity(self.space, paper.GRAVITY)
         cp.cpSpaceSetIterations(self.space, config.solver_iterations)
@@ -106,10 +133,9 @@ class World:
             self._add_object(start)
         if scenario == 'object_arrangement':
             for body in self.objects:
-                self._add_damping(body, paper.ARRANGEMENT_LINEAR_DAMPING)
+                self._add_damping(body)
         if distraction is not None:
             self._apply(distraction)
-        self._recording = None
 
     # --- building ---------------------------------------------------------
     def _shape(self, shape, group=0):
@@ -177,13 +203,14 @@ class World:
         self.objects.append(body)
         return body
 
-    def _add_damping(self, body, linear_damping):
-        damping = box2d_damping(cp.cpBodyGetMass(body), linear_damping, self.config.dt)
-        position = cp.cpBodyGetPosition(body)
-        x, y = position.x, position.y
-        for anchor in ((x - DAMPER_REACH, y), (x, y - DAMPER_REACH)):
-            self._constraint(cp.cpDampedSpringNew(
-                self.static, body, anchor, (0.0, 0.0), DAMPER_REACH, 0.0, damping))
+    def _add_damping(self, body):
+        """Give ``body`` Box2D's linear damping (Table 5) through its velocity function."""
+        if self._native is not None:
+            function = self._native.ffi.addressof(self._native.lib, 'raed_damped_velocity')
+            address = int(self._native.ffi.cast('uintptr_t', function))
+            cp.cpBodySetVelocityUpdateFunc(body, ffi.cast('cpBodyVelocityFunc', address))
+        else:
+            cp.cpBodySetVelocityUpdateFunc(body, _python_damped_velocity)
 
     def _apply(self, distraction):
         if distraction.kind == 'force':
@@ -230,38 +257,75 @@ class World:
                     return False
         return True
 
+    def _native_args(self):
+        if self._native_state is None:
+            pointer = int(ffi.cast('uintptr_t', self.space))
+            bodies = self._native.ffi.new(
+                'uintptr_t[]', [int(ffi.cast('uintptr_t', b)) for b in self.objects])
+            self._native_state = (pointer, bodies)
+        return self._native_state
+
     def step(self, steps=1):
-        """Advance ``steps`` physics steps; each is one C call, no Python physics."""
+        """Advance ``steps`` physics steps: Chipmunk calls only, no Python physics."""
+        if self._native is not None:
+            space, _ = self._native_args()
+            self._native.lib.raed_run_steps(_STEP, _GET_POSITION, space, self.config.dt,
+                                            steps, 1, self._native.ffi.NULL, 0,
+                                            self._native.ffi.NULL)
+            return
         step, space, dt = cp.cpSpaceStep, self.space, self.config.dt
         for _ in range(steps):
             step(space, dt)
 
-    def step_recording(self, steps):
+    def step_recording(self, steps, stride=1):
         """
-        Advance ``steps`` steps and return every object's position after each.
+        Advance ``steps`` steps, recording every object's position every ``stride`` steps.
 
-        Returns (steps, n_objects, 2) float64 in :attr:`objects` order. One C
-        call per step copies all bodies' positions, cheaper than one per object.
+        :meth:`recorded_positions` reads the records. The compiled loop
+        (:mod:`raed_ros.cell.native`) and the Python loop make the same
+        Chipmunk calls in the same order; the Python one copies all bodies
+        with one C call per record, cheaper than one call per object.
         """
-        floats, ints = cp.pmFloatArrayNew(0), cp.pmIntArrayNew(0)
-        data = ffi.new('pmBatchedData *')
-        data.fields = _IDS_AND_POSITIONS
-        data.floatArray = floats
-        data.intArray = ints
+        if self._native is not None:
+            space, bodies = self._native_args()
+            out = np.empty((steps // stride, len(self.objects), 2))
+            self._native.lib.raed_run_steps(_STEP, _GET_POSITION, space, self.config.dt,
+                                            steps, stride, bodies, len(self.objects),
+                                            self._native.ffi.from_buffer('double[]', out))
+            self._chunks.append(out)
+            return
+        if self._recording is None:
+            floats, ints = cp.pmFloatArrayNew(0), cp.pmIntArrayNew(0)
+            data = ffi.new('pmBatchedData *')
+            data.fields = _IDS_AND_POSITIONS
+            data.floatArray = floats
+            data.intArray = ints
+            self._recording = (floats, ints, data)
+        data = self._recording[2]
         step, each, space, dt = cp.cpSpaceStep, cp.cpSpaceEachBody, self.space, self.config.dt
-        try:
+        if stride == 1:
             for _ in range(steps):
                 step(space, dt)
                 each(space, _GET_BODIES, data)
-            positions = np.frombuffer(ffi.buffer(floats.arr, 8 * floats.num), dtype=np.float64)
-            ids = np.frombuffer(ffi.buffer(ints.arr, 8 * ints.num), dtype=np.uint64)
-            positions = positions.reshape(-1, 2)
-            out = np.empty((steps, len(self.objects), 2))
-            for index in range(len(self.objects)):
-                out[:, index] = positions[ids == OBJECT_ID_BASE + index]
-        finally:
-            cp.pmFloatArrayFree(floats)
-            cp.pmIntArrayFree(ints)
+            return
+        for _ in range(steps // stride):
+            for _ in range(stride):
+                step(space, dt)
+            each(space, _GET_BODIES, data)
+
+    def recorded_positions(self):
+        """Return the recorded object positions as (records, n_objects, 2), objects in order."""
+        if self._chunks:
+            return np.concatenate(self._chunks)
+        if self._recording is None:
+            return np.empty((0, len(self.objects), 2))
+        floats, ints, _ = self._recording
+        positions = np.frombuffer(ffi.buffer(floats.arr, 8 * floats.num), dtype=np.float64)
+        ids = np.frombuffer(ffi.buffer(ints.arr, 8 * ints.num), dtype=np.uint64)
+        positions = positions.reshape(-1, 2)
+        out = np.empty((len(ids) // len(self._bodies), len(self.objects), 2))
+        for index in range(len(self.objects)):
+            out[:, index] = positions[ids == OBJECT_ID_BASE + index]
         return out
 
     # --- reading ----------------------------------------------------------
@@ -299,6 +363,10 @@ class World:
         """Free the space and everything in it; the world is unusable afterwards."""
         if self.space is None:
             return
+        if self._recording is not None:
+            cp.pmFloatArrayFree(self._recording[0])
+            cp.pmIntArrayFree(self._recording[1])
+            self._recording = None
         cp.cpSpaceFree(self.space)
         for constraint in self._constraints:
             cp.cpConstraintFree(constraint)

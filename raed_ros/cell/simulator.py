@@ -14,6 +14,7 @@ import weakref
 
 import numpy as np
 
+from raed_ros.cell import native
 from raed_ros.cell.config import CellConfig
 from raed_ros.cell.distraction import validate_distraction
 from raed_ros.cell.episode import Episode, GroundTruth, run_validated
@@ -94,6 +95,8 @@ class Simulator:
         # CPU seconds the episodes of the last evaluate() took, summed over
         # workers: with wall time it shows how much a loaded machine slowed it.
         self.last_cpu_s = 0.0
+        if self.config.native_stepping:
+            native.load()   # build the compiled loop once, here, not in every worker
         if workers > 1:
             # spawn, not fork: the caller may hold torch / ROS threads that a
             # forked child would inherit in a locked state.

@@ -1,0 +1,28 @@
+"""The compiled stepping loop gives bit-identical outcomes to the Python loop."""
+
+import numpy as np
+import pytest
+
+from raed_ros.cell import CellConfig, draw_distraction, run_episode
+from raed_ros.cell import native
+
+
+def test_compiled_loop_is_available_here():
+    # The development machine has a C compiler; without one the Python loop runs.
+    assert native.load() is not None
+
+
+@pytest.mark.parametrize('scenario,dim', [('air_hockey', 4), ('object_arrangement', 8)])
+def test_compiled_and_python_loops_agree_bit_for_bit(scenario, dim):
+    rng = np.random.default_rng(31)
+    fast, slow = CellConfig(), CellConfig(native_stepping=False)
+    for i in range(12):
+        controller = rng.random(dim)
+        distraction = draw_distraction(scenario, 0.5, 4, i)
+        a = run_episode(scenario, controller, distraction, fast)
+        b = run_episode(scenario, controller, distraction, slow)
+        assert np.array_equal(a.observation, b.observation)
+        assert np.array_equal(a.ground_truth.final_positions, b.ground_truth.final_positions)
+        assert np.array_equal(a.ground_truth.moved, b.ground_truth.moved)
+        if dim == 4:
+            assert np.array_equal(a.ground_truth.trajectory, b.ground_truth.trajectory)
