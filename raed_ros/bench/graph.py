@@ -28,10 +28,12 @@ from raed_ros.aurora.recorder import config_document
 from raed_ros.nodes import cell, launcher
 
 # The default budget: Table 1's batch of 256 controllers, one training
-# (Table 1: first at iteration 10), training capped so the benchmark measures
-# the graph rather than the network and finishes in a few minutes on 2 cores.
+# (Table 1: first at iteration 10), training capped (it runs identically in both
+# and costs ~10 ms per sample and epoch on 2 CPU cores) so the benchmark
+# measures the graph rather than the network and finishes in a few minutes.
 DEFAULTS = {'scenario': 'air_hockey', 'method': 'raed', 'stochasticity': 0.5, 'seed': 0,
-            'aurora.iterations': 12, 'aurora.figures': False, 'training.max_epochs': 20}
+            'aurora.iterations': 12, 'aurora.figures': False, 'training.max_epochs': 3,
+            'training.max_train_samples': 512}
 
 
 def add_arguments(parser):
