@@ -46,20 +46,27 @@ def _run_stage(world, steps, stride, final):
     """
     Step one controller stage, recording object positions every ``stride`` steps.
 
-    In the ``final`` stage the world is checked every SETTLE_CHECK_STEPS: once
-    settled (:meth:`World.settled`) no object moves again, so the caller pads
-    the records with the last one, bit for bit what stepping on would record.
-    An earlier stage always runs in full, so the next starts from the arm's
-    exact state. Returns the number of records skipped.
+    In the ``final`` stage, while every object is still at exact rest, the
+    world is checked every SETTLE_CHECK_STEPS: once settled
+    (:meth:`World.settled`) no object moves again, so the caller pads the
+    records with the last one, bit for bit what stepping on would record. Once
+    an object moves it never returns to exactly zero velocity (no friction
+    stops a puck, damping only shrinks a speed), so the rest runs in one go; an
+    earlier stage always runs in full, so the next starts from the arm's exact
+    state. Returns the number of records skipped.
     """
     done = 0
     every = stride * max(1, SETTLE_CHECK_STEPS // stride)
-    while done < steps:
+    while final and done < steps:
         chunk = min(every, steps - done)
         world.step_recording(chunk, stride)
         done += chunk
-        if final and done < steps and world.settled():
+        if done >= steps or world.objects_moving():
+            break
+        if world.settled():
             return (steps - done) // stride
+    if done < steps:
+        world.step_recording(steps - done, stride)
     return 0
 
 

@@ -226,6 +226,14 @@ class World:
         for servo, angle in zip(self.servos, self.targets):
             cp.cpGearJointSetPhase(servo, angle)
 
+    def objects_moving(self):
+        """Return whether any object has a non-zero linear or angular velocity."""
+        for body in self.objects:
+            velocity = cp.cpBodyGetVelocity(body)
+            if velocity.x != 0.0 or velocity.y != 0.0 or cp.cpBodyGetAngularVelocity(body):
+                return True
+        return False
+
     def settled(self):
         """
         Return True when nothing can move any object again until the targets change.
@@ -235,11 +243,7 @@ class World:
         an object. Stepping on would then leave every object where it is, so a
         caller may stop early without changing the outcome.
         """
-        for body in self.objects:
-            velocity = cp.cpBodyGetVelocity(body)
-            if velocity.x != 0.0 or velocity.y != 0.0 or cp.cpBodyGetAngularVelocity(body):
-                return False
-        return self._arm_settled() and self._arm_clear()
+        return not self.objects_moving() and self._arm_settled() and self._arm_clear()
 
     def _arm_settled(self):
         for body, angle, target in zip(self.links, self.joint_angles(), self.targets):
