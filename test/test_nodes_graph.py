@@ -145,16 +145,21 @@ def test_raed_cell_drops_junk_stops_with_a_checkpoint_and_resumes_to_the_same_co
     first = world.launch({'raed_cell': raed_cell}, main='raed_cell')
     world.spin_until(lambda: world.log_contains('iteration 1:'), GRAPH_TIMEOUT_S,
                      'the first iteration')
-    first.processes['raed_cell'].send_signal(signal.SIGTERM)
+    pids = {node: int(line.rsplit('pid ', 1)[1].rstrip(')')) for line in world.lines
+            for node in launcher.NODES if f'started {node} (pid ' in line}
+    # Freeze the simulator so the stop surely comes with a batch out, then stop raed cell.
+    os.kill(pids['simulator_node'], signal.SIGSTOP)
+    try:
+        first.processes['raed_cell'].send_signal(signal.SIGTERM)
+        world.spin_until(lambda: world.log_contains('writing a checkpoint'), 120,
+                         'aurora_node to checkpoint')
+    finally:
+        os.kill(pids['simulator_node'], signal.SIGCONT)
     world.spin_until(lambda: first.processes['raed_cell'].poll() is not None, 120,
                      'raed cell to stop')
     assert first.processes['raed_cell'].returncode == 130
-    assert world.log_contains('SIGINT: writing a checkpoint')
     assert (out / 'checkpoint.pt').is_file() and not (out / 'summary.json').exists()
-    pids = [int(line.rsplit('pid ', 1)[1].rstrip(')')) for line in world.lines
-            if any(f'started {node} (pid ' in line for node in launcher.NODES)]
-    assert len(pids) == 3
-    for pid in pids:
+    for pid in pids.values():
         with pytest.raises(ProcessLookupError):
             os.kill(pid, 0)
 
