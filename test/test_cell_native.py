@@ -1,5 +1,7 @@
 """The compiled stepping loop gives bit-identical outcomes to the Python loop."""
 
+import shutil
+
 import numpy as np
 import pytest
 
@@ -7,8 +9,9 @@ from raed_ros.cell import CellConfig, draw_distraction, run_episode
 from raed_ros.cell import native
 
 
-def test_compiled_loop_is_available_here():
-    # The development machine has a C compiler; without one the Python loop runs.
+@pytest.mark.skipif(not (shutil.which('cc') or shutil.which('gcc')), reason='no C compiler')
+def test_compiled_loop_builds_where_a_compiler_exists():
+    # Without a compiler the Python loop runs instead (same bits, slower).
     assert native.load() is not None
 
 
