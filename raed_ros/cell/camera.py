@@ -9,6 +9,8 @@ sub-pixel positions stay visible. A long exposure is the per-pixel maximum over
 the whole path of every puck, so a trajectory reads as a band as wide as the puck.
 """
 
+import math
+
 import numpy as np
 
 from raed_ros import paper
@@ -44,12 +46,13 @@ def _stamps():
 
 
 _STAMPS, _FLAT_OFFSETS = _stamps()
+_STAMPS_2D = _STAMPS.reshape(-1, 2 * REACH + 1, 2 * REACH + 1)
 
 
 def _thin(path):
     """Keep the points of a (M, 2) path where it has moved EXPOSURE_SPACING further."""
-    if len(path) <= 2:
-        return path
+    if len(path) <= 2 or (path == path[0]).all():   # an untouched puck: one point
+        return path[:1]
     steps = np.hypot(*np.diff(path, axis=0).T)
     travelled = np.concatenate([[0.0], np.cumsum(steps)])
     bins = np.floor(travelled / EXPOSURE_SPACING)
@@ -58,17 +61,32 @@ def _thin(path):
     return path[keep]
 
 
+def _draw_few(padded, points):
+    """Stamp a few discs one by one: for 1-4 points, scalar maths beats numpy's overhead."""
+    image = padded.reshape(_PADDED, _PADDED)
+    for x, y in points.tolist():
+        u = min(max(x / PIXEL, -1.0), SIZE)
+        v = min(max((paper.TABLE_SIZE[1] - y) / PIXEL, -1.0), SIZE)
+        col, row = math.floor(u), math.floor(v)
+        phase = int((u - col) * PHASES) * PHASES + int((v - row) * PHASES)
+        top, left = row + _PAD - REACH, col + _PAD - REACH
+        window = image[top:top + 2 * REACH + 1, left:left + 2 * REACH + 1]
+        np.maximum(window, _STAMPS_2D[phase], out=window)
+
+
 def _draw(padded, points):
     """Stamp discs centred at ``points`` (K, 2) into a padded flat image (max blend)."""
-    u = points[:, 0] / PIXEL
-    v = (paper.TABLE_SIZE[1] - points[:, 1]) / PIXEL
+    if len(points) <= 4:
+        _draw_few(padded, points)
+        return
+    # The same arithmetic as _draw_few, vectorised, in few flat numpy calls.
+    u = np.minimum(np.maximum(points[:, 0] / PIXEL, -1.0), SIZE)
+    v = np.minimum(np.maximum((paper.TABLE_SIZE[1] - points[:, 1]) / PIXEL, -1.0), SIZE)
     col, row = np.floor(u), np.floor(v)
-    phase_u = ((u - col) * PHASES).astype(np.int64)
-    phase_v = ((v - row) * PHASES).astype(np.int64)
-    col = np.clip(col.astype(np.int64), -1, SIZE) + _PAD
-    row = np.clip(row.astype(np.int64), -1, SIZE) + _PAD
-    index = (row * _PADDED + col)[:, None] + _FLAT_OFFSETS[None, :]
-    np.maximum.at(padded, index, _STAMPS[phase_u * PHASES + phase_v])
+    phase = ((u - col) * PHASES).astype(np.intp) * PHASES + ((v - row) * PHASES).astype(np.intp)
+    base = (row.astype(np.intp) + _PAD) * _PADDED + col.astype(np.intp) + _PAD
+    index = (base[:, None] + _FLAT_OFFSETS[None, :]).ravel()
+    np.maximum.at(padded, index, _STAMPS[phase].ravel())
 
 
 def _image(padded):
