@@ -12,11 +12,11 @@ import torch
 
 DIMS = {'object_arrangement': paper.CONTROLLER_DIM_OBJECT_ARRANGEMENT,
         'air_hockey': paper.CONTROLLER_DIM_AIR_HOCKEY}
-QUICK = TrainingConfig(max_epochs=2, batch_size=16, device='cpu')
+QUICK = TrainingConfig(max_epochs=2, batch_size=16, device='cpu', threads=1)
 
 
 def data(scenario, n=24, seed=0):
-    """Random controllers and observations of the right shapes."""
+    """Return random controllers and observations of the right shapes."""
     rng = np.random.default_rng(seed)
     return (rng.random((n, DIMS[scenario]), dtype=np.float32),
             rng.random((n, 40, 40), dtype=np.float32))

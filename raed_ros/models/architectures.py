@@ -167,15 +167,30 @@ class ImageDecoder(nn.Module):
         return torch.sigmoid(self.layers(z[:, :, None, None]))
 
 
-def build_networks(method, scenario):
-    """
-    Return ``(encoder, decoder)`` for ``method`` on ``scenario``.
+def from_dict(values):
+    """Rebuild an :class:`Architecture` from ``dataclasses.asdict`` output (lists allowed)."""
+    def rows(value):
+        return tuple(tuple(v) if isinstance(v, (list, tuple)) else v for v in value)
+    try:
+        return Architecture(controller_dim=int(values['controller_dim']),
+                            **{key: rows(values[key]) for key in
+                               ('ae_encoder', 'ae_decoder', 'raed_encoder', 'raed_decoder')})
+    except (KeyError, TypeError) as error:
+        raise ValueError(f'architecture: not a valid table: {error}') from error
 
-    ``ae`` encodes images; ``raed``, ``raed-kl`` and ``raed-lin`` encode
-    controllers (``raed-kl``'s encoder outputs mean and log-variance, twice the
-    latent size). All decoders share :class:`ImageDecoder`.
+
+def build_networks(method, scenario_or_architecture):
     """
-    arch = architecture(scenario)
+    Return ``(encoder, decoder)`` for ``method`` from a scenario's table.
+
+    ``scenario_or_architecture`` is a scenario name (Table 2 / Table 3) or an
+    :class:`Architecture`. ``ae`` encodes images; ``raed``, ``raed-kl`` and
+    ``raed-lin`` encode controllers (``raed-kl``'s encoder outputs mean and
+    log-variance, twice the latent size). All decoders share :class:`ImageDecoder`.
+    """
+    arch = scenario_or_architecture
+    if not isinstance(arch, Architecture):
+        arch = architecture(arch)
     if method == 'ae':
         if arch.ae_encoder[-1][0] != LATENT_DIM:
             raise ValueError(f'ae_encoder: last row must have {LATENT_DIM} filters')

@@ -20,7 +20,8 @@ import numpy as np
 from raed_ros import paper
 from raed_ros.models import architectures
 from raed_ros.models import training
-from raed_ros.models.training_config import autocast_dtype, resolve_device, TrainingConfig
+from raed_ros.models.training_config import autocast_dtype, resolve_device
+from raed_ros.models.training_config import torch_threads, TrainingConfig
 import torch
 
 FORMAT = 'raed_ros.models.representation/1'
@@ -30,8 +31,14 @@ CONTROLLER_METHODS = ('raed', 'raed-kl', 'raed-lin')
 class Representation:
     """AE / RAED / RAED-KLPENALTY / RAED-LINPENALTY with Table 4's training."""
 
-    def __init__(self, method, scenario='air_hockey', config=None, seed=0):
-        """Build the networks of ``method`` for ``scenario`` from ``seed`` (untrained)."""
+    def __init__(self, method, scenario='air_hockey', config=None, seed=0, architecture=None):
+        """
+        Build the networks of ``method`` for ``scenario`` from ``seed`` (untrained).
+
+        ``architecture`` replaces the scenario's table (Table 2 / 3) by another
+        :class:`~raed_ros.models.architectures.Architecture`; small tables keep
+        tests fast. It is saved with the weights.
+        """
         if method not in paper.METHODS:
             raise ValueError(f'method: unknown {method!r}; expected one of {paper.METHODS}')
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -39,6 +46,11 @@ class Representation:
         self.method = method
         self.scenario = scenario
         self.architecture = architectures.architecture(scenario)
+        if architecture is not None:
+            if not isinstance(architecture, architectures.Architecture):
+                raise ValueError('architecture: expected an Architecture, got '
+                                 f'{type(architecture).__name__}')
+            self.architecture = architecture
         self.config = TrainingConfig() if config is None else config
         if not isinstance(self.config, TrainingConfig):
             raise ValueError(f'config: expected a TrainingConfig, got {type(config).__name__}')
@@ -55,7 +67,7 @@ class Representation:
     # --- construction -----------------------------------------------------------
     def _build(self, init_seed):
         with training.seeded_torch(init_seed):
-            encoder, decoder = architectures.build_networks(self.method, self.scenario)
+            encoder, decoder = architectures.build_networks(self.method, self.architecture)
         self.encoder = encoder.to(self.device)
         self.decoder = decoder.to(self.device)
         if self.config.fast_path:
@@ -134,6 +146,10 @@ class Representation:
         controllers, observations = self._check(controllers, observations, True)
         if len(observations) < 2:
             raise ValueError('observations: need at least 2 samples to train')
+        with torch_threads(self.config.threads):
+            return self._fit(controllers, observations)
+
+    def _fit(self, controllers, observations):
         started = time.perf_counter()
         config = self.config
         if self.fits and not config.warm_start:
@@ -195,10 +211,13 @@ class Representation:
         return float(total) / len(val_idx)
 
     # --- inference ------------------------------------------------------------------
-    @torch.no_grad()
     def _run(self, controllers, observations, decode):
         controllers, observations = self._check(controllers, observations,
                                                 not self.uses_controllers)
+        with torch_threads(self.config.threads), torch.no_grad():
+            return self._infer(controllers, observations, decode)
+
+    def _infer(self, controllers, observations, decode):
         source = controllers if self.uses_controllers else observations
         self.encoder.eval()
         self.decoder.eval()
@@ -255,7 +274,7 @@ class Representation:
                                  f'is {getattr(self, key)!r}')
         if _plain(state['architecture']) != _plain(dataclasses.asdict(self.architecture)):
             raise ValueError(f'state: saved architecture {state["architecture"]} differs from '
-                             f'the {self.scenario} table {dataclasses.asdict(self.architecture)}')
+                             f'this one, {dataclasses.asdict(self.architecture)}')
         try:
             self.encoder.load_state_dict(state['encoder'])
             self.decoder.load_state_dict(state['decoder'])
@@ -284,14 +303,15 @@ class Representation:
         values['adam_betas'] = tuple(values['adam_betas'])
         if device is not None:
             values['device'] = device
-        rep = cls(state['method'], state['scenario'], TrainingConfig(**values), state['seed'])
+        rep = cls(state['method'], state['scenario'], TrainingConfig(**values), state['seed'],
+                  architectures.from_dict(state['architecture']))
         rep.load_state_dict(state)
         return rep
 
 
-def make_representation(method, scenario='air_hockey', config=None, seed=0):
+def make_representation(method, scenario='air_hockey', config=None, seed=0, architecture=None):
     """Return an untrained :class:`Representation` of ``method`` for ``scenario``."""
-    return Representation(method, scenario, config=config, seed=seed)
+    return Representation(method, scenario, config=config, seed=seed, architecture=architecture)
 
 
 def _as_array(name, value, ndim):

@@ -6,6 +6,7 @@ are plain ``int`` / ``float`` / ``bool`` / ``str`` / ``Optional`` / ``tuple`` (t
 become ROS parameters through :mod:`raed_ros.config`).
 """
 
+import contextlib
 import dataclasses
 import functools
 import pathlib
@@ -51,6 +52,10 @@ class TrainingConfig:
     # encode / predict work in chunks of this size, in float32 and eval mode, so that a
     # sample's BD never depends on which other samples are passed with it.
     inference_chunk: int = 1024
+    # torch CPU threads while fitting / encoding; None leaves torch's setting alone. On a
+    # loaded machine one thread can be many times faster than two for small batches
+    # (OpenMP threads wait on each other). BDs are bitwise reproducible per thread count.
+    threads: Optional[int] = None
 
     def __post_init__(self):
         """Validate every field; a bad value raises ValueError naming it."""
@@ -91,6 +96,8 @@ def validate(config):
              'fast_dtype', f'must be one of {FAST_DTYPES}, got {config.fast_dtype!r}')
     _require(_is_int(config.inference_chunk) and config.inference_chunk >= 1,
              'inference_chunk', f'must be an integer >= 1, got {config.inference_chunk!r}')
+    _require(config.threads is None or (_is_int(config.threads) and config.threads >= 1),
+             'threads', f'must be None or an integer >= 1, got {config.threads!r}')
 
 
 def _is_int(value):
@@ -99,6 +106,20 @@ def _is_int(value):
 
 def _is_number(value):
     return isinstance(value, (int, float)) and not isinstance(value, bool)
+
+
+@contextlib.contextmanager
+def torch_threads(count):
+    """Run the block with ``count`` torch CPU threads (None: unchanged), then restore."""
+    if count is None:
+        yield
+        return
+    previous = torch.get_num_threads()
+    torch.set_num_threads(count)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(previous)
 
 
 def resolve_device(config):

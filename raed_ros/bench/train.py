@@ -1,0 +1,91 @@
+"""
+``raed bench train``: seconds per training epoch, fast path against plain float32.
+
+Trains RAED and the AE of one scenario for whole epochs over synthetic data of the
+paper's size (8000 observations, Table 1's collection target; batch 256, Table 4)
+and prints one JSON object per measurement, the last one::
+
+    {"summary": {"raed_epoch_s": ..., "ae_epoch_s": ..., "baseline_raed_epoch_s": ...,
+                 "speedup": ..., "threads": ...}}
+
+The baseline is the same RAED network trained in float32 with the default memory
+layout (``fast_path=False``) in the same process, so the speedup is a ratio taken
+side by side under the same machine load.
+"""
+
+import dataclasses
+import json
+import sys
+
+import numpy as np
+from raed_ros import paper
+from raed_ros.models import make_representation, TrainingConfig
+import torch
+
+WARMUP_SAMPLES = 512  # a short first fit so one-off kernel set-up is not timed
+
+
+def add_arguments(parser):
+    """Register the benchmark's options."""
+    parser.add_argument('--scenario', default='object_arrangement', choices=paper.SCENARIOS,
+                        help='architecture table: object_arrangement = Table 2, '
+                             'air_hockey = Table 3 (default: %(default)s)')
+    parser.add_argument('--samples', type=int, default=paper.COLLECTION_TARGET_SIZE,
+                        help='observations per epoch (default: %(default)s, Table 1)')
+    parser.add_argument('--epochs', type=int, default=1,
+                        help='timed epochs per measurement; the mean is reported')
+    parser.add_argument('--threads', type=int, default=2, help='torch CPU threads')
+    parser.add_argument('--device', default='auto', help="'auto', 'cpu' or 'cuda'")
+    parser.add_argument('--seed', type=int, default=0)
+
+
+def synthetic_data(scenario, samples, seed):
+    """Return random controllers and sparse images in [0, 1] of the scenario's shapes."""
+    rng = np.random.default_rng(seed)
+    dim = (paper.CONTROLLER_DIM_OBJECT_ARRANGEMENT if scenario == 'object_arrangement'
+           else paper.CONTROLLER_DIM_AIR_HOCKEY)
+    controllers = rng.random((samples, dim), dtype=np.float32)
+    observations = (rng.random((samples,) + paper.OBSERVATION_SHAPE) > 0.9).astype(np.float32)
+    return controllers, observations
+
+
+def measure(method, scenario, fast_path, data, args):
+    """Train ``method`` for ``args.epochs`` epochs; return its JSON record."""
+    config = TrainingConfig(max_epochs=args.epochs, early_stopping=False,
+                            validation_fraction=0.0, fast_path=fast_path, device=args.device)
+    rep = make_representation(method, scenario, config, seed=args.seed)
+    warm = make_representation(method, scenario, dataclasses.replace(config, max_epochs=1),
+                               seed=args.seed)
+    warm.fit(data[0][:WARMUP_SAMPLES], data[1][:WARMUP_SAMPLES])
+    report = rep.fit(*data)
+    return {'method': method, 'scenario': scenario,
+            'path': 'fast' if fast_path else 'baseline', 'dtype': report.dtype,
+            'device': report.device, 'samples': report.n_train,
+            'epoch_s': float(np.mean(report.epoch_seconds)),
+            'train_losses': list(report.train_losses)}
+
+
+def main(args):
+    """Run the measurements and print JSON lines; return 0."""
+    if args.samples < 2 or args.epochs < 1 or args.threads < 1:
+        print('samples >= 2, epochs >= 1 and threads >= 1 are required', file=sys.stderr)
+        return 2
+    torch.set_num_threads(args.threads)
+    data = synthetic_data(args.scenario, args.samples, args.seed)
+    records = {}
+    for method, fast_path in (('raed', False), ('raed', True), ('ae', True)):
+        record = measure(method, args.scenario, fast_path, data, args)
+        records[(method, fast_path)] = record
+        print(json.dumps(record), flush=True)
+    baseline, fast = records[('raed', False)], records[('raed', True)]
+    first_base, first_fast = baseline['train_losses'][0], fast['train_losses'][0]
+    print(json.dumps({'fast_path_loss_rel_diff': abs(first_fast - first_base) / first_base,
+                      'fast_dtype': fast['dtype']}), flush=True)
+    print(json.dumps({'summary': {
+        'raed_epoch_s': round(fast['epoch_s'], 3),
+        'ae_epoch_s': round(records[('ae', True)]['epoch_s'], 3),
+        'baseline_raed_epoch_s': round(baseline['epoch_s'], 3),
+        'speedup': round(baseline['epoch_s'] / fast['epoch_s'], 3),
+        'threads': args.threads,
+    }}), flush=True)
+    return 0
