@@ -1,0 +1,160 @@
+"""
+In-process AURORA runs: the loop body shared with the ROS node, and ``run_inprocess``.
+
+One iteration is ask -> draw distractions -> evaluate -> tell -> record ->
+checkpoint (:func:`run_iteration`). Each episode's distraction comes from
+``draw_distraction(scenario, p, seed, episode_id)``, so the ROS graph, which
+draws it in the distraction node with the same key, builds the same collection.
+
+Stopping: SIGINT / SIGTERM during simulation abandon the batch at once (it is
+part of the checkpointed state and is re-run on resume, with identical
+outcomes); during training or adding they take effect when that step ends.
+Either way a checkpoint is written before the run returns. A run killed with
+SIGKILL resumes from its latest periodic checkpoint and, every draw being
+seeded, ends with exactly the collection of an uninterrupted run.
+"""
+
+import contextlib
+import signal
+import threading
+import time
+
+from raed_ros.aurora import checkpoint
+from raed_ros.aurora.recorder import (CHECKPOINT_FORMAT, RunRecorder,
+                                      simulator_clean_evaluator)
+from raed_ros.aurora.search import Aurora
+
+BUDGET_KEY = 'aurora.iterations'
+__all__ = ['RunRecorder', 'run_inprocess', 'run_iteration', 'evaluate_batch', 'Interrupted']
+
+
+class Interrupted(Exception):
+    """A stop signal arrived; the run wrote its checkpoint."""
+
+    def __init__(self, signum):
+        """Remember which signal stopped the run."""
+        super().__init__(f'stopped by {signal.Signals(signum).name}')
+        self.signum = signum
+
+
+class _StopFlag:
+    """Turn SIGINT / SIGTERM into a stop request, immediate while simulating."""
+
+    def __init__(self):
+        self.signum = None
+        self.simulating = False
+
+    def __call__(self, signum, frame):
+        self.signum = signum
+        if self.simulating:
+            self.simulating = False
+            raise Interrupted(signum)
+
+
+@contextlib.contextmanager
+def _signals_to(flag):
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = {s: signal.signal(s, flag) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler)
+
+
+def evaluate_batch(simulator, run_config, batch):
+    """Run ``batch`` on ``simulator`` with each episode's own distraction draw."""
+    from raed_ros.cell import draw_distraction
+    distractions = [draw_distraction(run_config.scenario, run_config.stochasticity,
+                                     run_config.seed, int(episode_id))
+                    for episode_id in batch.episode_ids]
+    episodes = simulator.evaluate(batch.controllers, distractions)
+    return ([episode.observation for episode in episodes],
+            [episode.ground_truth for episode in episodes])
+
+
+def run_iteration(search, recorder, evaluate, stop=None):
+    """
+    Do one AURORA iteration; return the tell report.
+
+    ``evaluate(batch) -> (observations, ground_truths)`` runs the episodes (on
+    a Simulator in-process; through topics in the ROS node).
+    """
+    tick = time.perf_counter()
+    batch = search.ask()
+    ask_s = time.perf_counter() - tick
+    tick = time.perf_counter()
+    if stop is not None:
+        stop.simulating = True
+    try:
+        observations, ground_truths = evaluate(batch)
+    finally:
+        if stop is not None:
+            stop.simulating = False
+    sim_s = time.perf_counter() - tick
+    report = search.tell(batch.episode_ids, observations, ground_truths)
+    recorder.record(search, report, sim_s, ask_s)
+    if recorder.should_checkpoint(search):
+        recorder.checkpoint(search)
+    return report
+
+
+def _start_or_resume(run_config, recorder, resume):
+    path = recorder.path('checkpoint')
+    if resume and path.is_file():
+        state = checkpoint.load(path)
+        if state.get('format') != CHECKPOINT_FORMAT:
+            raise ValueError(f'{path}: not a raed_ros run checkpoint')
+        # The budget may be extended on resume; everything else must match.
+        before, now = dict(state['parameters']), run_config.to_parameters()
+        before.pop(BUDGET_KEY, None)
+        now.pop(BUDGET_KEY, None)
+        if before != now:
+            changed = sorted(k for k in set(before) | set(now) if before.get(k) != now.get(k))
+            raise ValueError(f'{path}: written by a different run config ({", ".join(changed)}); '
+                             "resume with the run directory's own config.yaml")
+        search = Aurora.from_state_dict(state['search'])
+        search.config = run_config.aurora
+        recorder.resume(state['recorder'])
+        return search
+    if not resume and (path.is_file() or recorder.path('summary').is_file()):
+        raise ValueError(f'{recorder.out_dir} already holds a run; pass resume=True '
+                         '(raed run --resume) or choose another directory')
+    recorder.start()
+    return Aurora(run_config.scenario, run_config.method, seed=run_config.seed,
+                  config=run_config.aurora, training=run_config.training)
+
+
+def run_inprocess(run_config, out_dir, resume=False, progress=True):
+    """
+    Run AURORA for ``run_config`` into ``out_dir``; return the summary dict.
+
+    ``resume=True`` continues from ``out_dir/checkpoint.pt`` when there is one
+    (and starts afresh otherwise). Raises :class:`Interrupted` after writing a
+    checkpoint when SIGINT / SIGTERM stop the run.
+    """
+    from raed_ros.cell import Simulator
+    recorder = RunRecorder(out_dir, run_config, progress=progress)
+    search = _start_or_resume(run_config, recorder, resume)
+    if search.done and recorder.path('summary').is_file():
+        import json
+        return json.loads(recorder.path('summary').read_text())
+    stop = _StopFlag()
+    with Simulator(run_config.scenario, config=run_config.cell) as simulator, \
+            _signals_to(stop):
+        recorder._clean_evaluator = simulator_clean_evaluator(simulator)
+
+        def evaluate(batch):
+            return evaluate_batch(simulator, run_config, batch)
+
+        try:
+            while not search.done:
+                run_iteration(search, recorder, evaluate, stop)
+                if stop.signum is not None:
+                    raise Interrupted(stop.signum)
+        except Interrupted:
+            recorder.checkpoint(search)
+            raise
+        return recorder.finish(search)

@@ -1,0 +1,132 @@
+"""
+``raed run`` end to end on the real cell and models, with a small budget.
+
+The resume tests kill a run mid-way (SIGKILL: no chance to checkpoint; SIGTERM:
+it checkpoints) and check that resuming ends with exactly the collection of an
+uninterrupted run with the same seed.
+"""
+
+import csv
+import json
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+RAED = [sys.executable, '-m', 'raed_ros.cli', 'run']
+# A budget of seconds: 12 iterations of 32 episodes, training at 4, 8, 12 on a
+# capped sample with 2 epochs, metrics every 2 and checkpoints every 3 iterations.
+SMALL = ['--scenario', 'air_hockey', '--method', 'ae', '--stochasticity', '0.5',
+         '--seed', '3', '--iterations', '12', '--quiet',
+         '--set', 'aurora.batch_size=32', '--set', 'aurora.target_size=60',
+         '--set', 'aurora.l_alpha=0.0006', '--set', 'aurora.first_training_iteration=4',
+         '--set', 'aurora.training_frequency=4', '--set', 'aurora.checkpoint_every=3',
+         '--set', 'aurora.metrics_every=2', '--set', 'training.max_epochs=2',
+         '--set', 'training.max_train_samples=64']
+DEADLINE_S = 240
+
+
+def _env():
+    env = dict(os.environ, OMP_NUM_THREADS='1', PYTHONUNBUFFERED='1')
+    env['PYTHONPATH'] = str(pathlib.Path(__file__).resolve().parents[1])
+    return env
+
+
+def _run(args, out):
+    return subprocess.run(RAED + args + ['--out', str(out)], env=_env(), capture_output=True,
+                          text=True, timeout=DEADLINE_S)
+
+
+def _rows(out):
+    path = pathlib.Path(out) / 'metrics.csv'
+    if not path.is_file():
+        return []
+    with open(path, newline='') as stream:
+        return list(csv.DictReader(stream))
+
+
+def _collection(out):
+    with np.load(pathlib.Path(out) / 'collection.npz') as data:
+        return {name: data[name] for name in data.files}
+
+
+@pytest.fixture(scope='module')
+def reference(tmp_path_factory):
+    """Return the directory of an uninterrupted small run."""
+    out = tmp_path_factory.mktemp('reference')
+    result = _run(SMALL, out)
+    assert result.returncode == 0, result.stderr
+    return out
+
+
+def test_run_directory_holds_every_file(reference):
+    for name in ('config.yaml', 'metrics.csv', 'checkpoint.pt', 'collection.npz', 'model.pt',
+                 'summary.json', 'figures/bd_space.png', 'figures/puck_trajectories.png'):
+        assert (reference / name).is_file(), name
+    summary = json.loads((reference / 'summary.json').read_text())
+    assert summary['iterations'] == 12 and summary['method'] == 'ae'
+    collection = _collection(reference)
+    assert summary['collection_size'] == len(collection['controllers']) > 0
+    for key in ('diversity', 'no_move', 'diversity_as_happened', 'no_move_as_happened'):
+        assert 0.0 <= summary[key] < 25.0, key
+    # clean twins: undistracted members keep their ground truth exactly.
+    calm = collection['distractions'][:, 0] == 0
+    assert np.array_equal(collection['clean_trajectories'][calm], collection['trajectories'][calm])
+    assert calm.sum() < len(calm)  # p = 0.5: some members were distracted
+    rows = _rows(reference)
+    assert [int(r['iteration']) for r in rows] == list(range(1, 13))
+    assert [int(r['iteration']) for r in rows if r['trained'] == '1'] == [4, 8, 12]
+    assert all(r['diversity'] for r in rows[1::2]) and not rows[0]['diversity']
+    # The config file reruns the same run.
+    assert 'ros__parameters' in (reference / 'config.yaml').read_text()
+
+
+def test_existing_run_is_not_overwritten(reference):
+    result = _run(SMALL, reference)
+    assert result.returncode == 2 and 'already holds a run' in result.stderr
+
+
+def _start(out):
+    return subprocess.Popen(RAED + SMALL + ['--out', str(out)], env=_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _wait_for_rows(process, out, count):
+    deadline = time.monotonic() + DEADLINE_S
+    while len(_rows(out)) < count:
+        assert process.poll() is None, process.communicate()
+        assert time.monotonic() < deadline, 'run too slow'
+        time.sleep(0.05)
+
+
+def _assert_same_collection(out, reference):
+    mine, theirs = _collection(out), _collection(reference)
+    assert set(mine) == set(theirs)
+    for name in theirs:
+        assert np.array_equal(mine[name], theirs[name], equal_nan=True), name
+
+
+@pytest.mark.parametrize('stop', [signal.SIGKILL, signal.SIGTERM])
+def test_interrupted_run_resumes_to_the_same_collection(tmp_path, reference, stop):
+    process = _start(tmp_path)
+    try:
+        _wait_for_rows(process, tmp_path, 7)  # past the checkpoint of iteration 6
+        process.send_signal(stop)
+        process.wait(timeout=DEADLINE_S)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    if stop == signal.SIGTERM:
+        assert process.returncode == 128 + signal.SIGTERM
+    assert not (tmp_path / 'summary.json').exists()
+    result = subprocess.run(RAED + ['--resume', str(tmp_path), '--quiet'], env=_env(),
+                            capture_output=True, text=True, timeout=DEADLINE_S)
+    assert result.returncode == 0, result.stderr
+    _assert_same_collection(tmp_path, reference)
+    rows = _rows(tmp_path)
+    assert [int(r['iteration']) for r in rows] == list(range(1, 13))
