@@ -20,7 +20,8 @@
       l_alpha: 4.0e-05
     training:
       # Table 4 allows 5000 epochs on the whole collection; RAED-LARGE (Table 3) costs
-      # ~10 ms per sample and epoch on 2 CPU cores, so each training here sees at most 512
-      # samples for at most 10 epochs (about a minute).
-      max_epochs: 10
+      # 10-25 ms per sample and epoch on 2 shared CPU cores, so each training here sees at
+      # most 512 samples for at most 5 epochs (under a minute). Measured with 10 epochs
+      # on a loaded 2-core machine: 6.5 min for the whole run, 2 x 150 s of it training.
+      max_epochs: 5
       max_train_samples: 512
