@@ -51,12 +51,15 @@ _STAMPS_2D = _STAMPS.reshape(-1, 2 * REACH + 1, 2 * REACH + 1)
 
 def _thin(path):
     """Keep the points of a (M, 2) path where it has moved EXPOSURE_SPACING further."""
-    if len(path) <= 2 or (path == path[0]).all():   # an untouched puck: one point
+    if len(path) < 3 or (path == path[0]).all():   # an untouched puck: one point
         return path[:1]
-    steps = np.hypot(*np.diff(path, axis=0).T)
-    travelled = np.concatenate([[0.0], np.cumsum(steps)])
+    delta = path[1:] - path[:-1]
+    travelled = np.cumsum(np.hypot(delta[:, 0], delta[:, 1]))   # up to points 1 .. M-1
     bins = np.floor(travelled / EXPOSURE_SPACING)
-    keep = np.concatenate([[True], bins[1:] != bins[:-1]])
+    keep = np.empty(len(path), dtype=bool)
+    keep[0] = True
+    keep[1] = bins[0] != 0.0
+    np.not_equal(bins[1:], bins[:-1], out=keep[2:])
     keep[-1] = True
     return path[keep]
 
