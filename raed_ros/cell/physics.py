@@ -389,5 +389,6 @@ class World:
         self.close()
 
     def __del__(self):
-        """Free the world if its owner forgot to."""
-        self.close()
+        """Free the world if its owner forgot to (not at interpreter exit)."""
+        if getattr(self, 'space', None) is not None and cp is not None:
+            self.close()
