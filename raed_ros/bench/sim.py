@@ -83,7 +83,7 @@ def bench_scenario(scenario, episodes, single, stochasticity, workers, seed, con
             'worker_cpu_ms_per_episode': round(cpu_s / episodes * 1e3, 3),
             'single_cpu_ms_per_episode': round(single_cpu_s / count * 1e3, 3),
             # What the batch would reach with every core to itself (no other load).
-            'idle_projection_episodes_per_s': round(used_workers * episodes / cpu_s, 1),
+            'idle_projection_episodes_per_s': round(max(1, used_workers) * episodes / cpu_s, 1),
             'speedup': round((episodes / (finished - ready)) / (count / single_s), 2),
             'identical_outcomes': bool(identical),
             'clean_episodes': len(clean),
