@@ -29,3 +29,20 @@ def test_compiled_and_python_loops_agree_bit_for_bit(scenario, dim):
         assert np.array_equal(a.ground_truth.moved, b.ground_truth.moved)
         if dim == 4:
             assert np.array_equal(a.ground_truth.trajectory, b.ground_truth.trajectory)
+
+
+def test_compiled_and_numpy_path_thinning_agree():
+    from raed_ros.cell import camera
+    from raed_ros.cell.episode import simulate
+    if native.load() is None:
+        pytest.skip('no compiled loop here')
+    rng = np.random.default_rng(6)
+    moving = 0
+    for i in range(30):
+        paths, _ = simulate('air_hockey', rng.random(4),
+                            draw_distraction('air_hockey', 0.5, 2, i), CellConfig())
+        for path in paths:
+            thinned = camera._thin(path)
+            assert np.array_equal(thinned, camera._thin_numpy(path))
+            moving += len(thinned) > 1
+    assert moving > 5

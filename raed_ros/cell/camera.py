@@ -14,6 +14,7 @@ import math
 import numpy as np
 
 from raed_ros import paper
+from raed_ros.cell import native
 
 SIZE = paper.OBSERVATION_SHAPE[0]
 PIXEL = paper.TABLE_SIZE[0] / SIZE
@@ -51,6 +52,18 @@ _STAMPS_2D = _STAMPS.reshape(-1, 2 * REACH + 1, 2 * REACH + 1)
 
 def _thin(path):
     """Keep the points of a (M, 2) path where it has moved EXPOSURE_SPACING further."""
+    module = native.load()
+    if module is not None:
+        path = np.ascontiguousarray(path)
+        keep = np.empty(len(path), dtype=np.intc)
+        count = module.lib.raed_thin(module.ffi.from_buffer('double[]', path), len(path),
+                                     EXPOSURE_SPACING, module.ffi.from_buffer('int[]', keep))
+        return path[keep[:count]]
+    return _thin_numpy(path)
+
+
+def _thin_numpy(path):
+    """Thin a path like the compiled raed_thin (raed_ros.cell.native), in numpy."""
     if len(path) < 3 or (path == path[0]).all():   # an untouched puck: one point
         return path[:1]
     delta = path[1:] - path[:-1]

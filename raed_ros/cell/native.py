@@ -32,8 +32,10 @@ int raed_run_steps(uintptr_t step, uintptr_t getpos, uintptr_t space, double dt,
                    int steps, int stride, uintptr_t *bodies, int n_bodies, double *out);
 void raed_set_damping(uintptr_t update, uintptr_t getvel, uintptr_t setvel, double damping);
 void raed_damped_velocity(void *body, raed_vect gravity, double damping, double dt);
+int raed_thin(const double *xy, int n, double spacing, int *keep);
 """
 SOURCE = r"""
+#include <math.h>
 #include <stdint.h>
 typedef struct { double x, y; } raed_vect;   /* cpVect */
 typedef void (*raed_step_fn)(void *, double);
@@ -90,6 +92,32 @@ void raed_damped_velocity(void *body, raed_vect gravity, double damping, double 
     v.y = v.y * factor;
     setvel_fn(body, v);
 }
+
+/* raed_ros.cell.camera._thin, operation for operation (sequential sum of
+   hypot(), floor of distance / spacing): indices of the points of an (n, 2)
+   path where it has moved one more spacing; the first and last always. */
+int raed_thin(const double *xy, int n, double spacing, int *keep)
+{
+    int count = 0;
+    int still = 1;
+    for (int i = 1; i < n && still; i++) {
+        still = xy[2 * i] == xy[0] && xy[2 * i + 1] == xy[1];
+    }
+    keep[count++] = 0;
+    if (n < 3 || still) {
+        return count;
+    }
+    double travelled = 0.0, last_bin = 0.0;
+    for (int i = 1; i < n; i++) {
+        travelled += hypot(xy[2 * i] - xy[2 * i - 2], xy[2 * i + 1] - xy[2 * i - 1]);
+        double bin = floor(travelled / spacing);
+        if (bin != last_bin || i == n - 1) {
+            keep[count++] = i;
+        }
+        last_bin = bin;
+    }
+    return count;
+}
 """
 _loaded = {}
 
@@ -115,7 +143,8 @@ def _build(directory):
         ffi = cffi.FFI()
         ffi.cdef(CDEF)
         # No fused multiply-adds: the same IEEE operations as the Python fallback.
-        ffi.set_source(MODULE, SOURCE, extra_compile_args=['-O2', '-ffp-contract=off'])
+        ffi.set_source(MODULE, SOURCE, extra_compile_args=['-O2', '-ffp-contract=off'],
+                       libraries=['m'])
         built = pathlib.Path(ffi.compile(tmpdir=str(work), verbose=False))
         staging = work / 'out'
         staging.mkdir()
