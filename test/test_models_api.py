@@ -169,3 +169,22 @@ def test_training_config_is_a_ros_parameter_section():
         make_representation('vae', 'air_hockey')
     with pytest.raises(ValueError, match='scenario'):
         make_representation('ae', 'kitchen')
+
+
+def test_prediction_figure_shows_thresholded_prediction_next_to_observation(tmp_path):
+    from matplotlib import pyplot
+    from raed_ros.models import figures
+    prediction = np.full((40, 40), 0.4, np.float32)
+    prediction[10:20, 10:20] = 0.6
+    observation = np.zeros((40, 40), np.float32)
+    observation[0, 0] = 1.0
+    picture = figures.side_by_side(prediction, observation)
+    assert picture.shape == (40, 82)
+    assert picture[15, 15] == 255 and picture[0, 0] == 0      # 0.6 -> 1, 0.4 -> 0
+    assert picture[0, 42] == 255 and picture[1, 43] == 0      # the observation, unchanged
+    path = figures.save_prediction_png(tmp_path / 'fig' / 'pred.png', prediction, observation,
+                                       scale=2)
+    image = pyplot.imread(path)
+    assert image.shape[:2] == (80, 164)
+    with pytest.raises(ValueError, match='prediction'):
+        figures.side_by_side(prediction[:30], observation)

@@ -33,6 +33,11 @@ import torch
 from torch import nn
 
 LEAKY_SLOPE = 0.01   # hidden activation, see the module docstring
+# The fast path computes a 1-filter, stride-1 output layer as a matrix product when it
+# has at least this many input channels. Measured (raed bench train, 1 thread): 1.2x
+# per RAED epoch for Table 2's 40 channels; 2x slower for the AE's 2 channels (81 taps
+# of 2 channels each are too little work per added plane).
+GEMM_OUTPUT_MIN_CHANNELS = 16
 LATENT_DIM = paper.BD_DIMENSIONALITY     # Table 1, "Behavioural Descriptor Dimensionality"
 IMAGE_SIZE = paper.OBSERVATION_SHAPE[0]  # Sec. 4.1 / 4.2, "a 40 x 40 image"
 
@@ -154,6 +159,46 @@ class ControllerEncoder(nn.Module):
         return controller
 
 
+class _ShiftAdd(torch.autograd.Function):
+    """Sum k x k shifted planes into one image (col2im without F.fold's slow loops)."""
+
+    @staticmethod
+    def forward(ctx, taps, kernel):
+        count, batch, height, width = taps.shape
+        # float32 sum even under bfloat16 autocast: 36 rounded additions would drift.
+        image = taps.new_zeros(batch, height + kernel - 1, width + kernel - 1,
+                               dtype=torch.float32)
+        for tap in range(count):
+            i, j = divmod(tap, kernel)
+            image[:, i:i + height, j:j + width] += taps[tap]
+        ctx.kernel, ctx.size, ctx.dtype = kernel, (height, width), taps.dtype
+        return image
+
+    @staticmethod
+    def backward(ctx, grad):
+        kernel, (height, width) = ctx.kernel, ctx.size
+        taps = [grad[:, i:i + height, j:j + width] for i in range(kernel) for j in range(kernel)]
+        return torch.stack(taps).to(ctx.dtype), None
+
+
+def single_channel_transposed_conv(x, layer):
+    """
+    Compute ``layer`` (a stride-1 ConvTranspose2d with 1 output filter) as a GEMM.
+
+    oneDNN runs a transposed convolution with a single output filter (the output
+    layers of Tables 2 and 3) far below its speed for wider layers. Here every
+    kernel tap is one row of a matrix product over the input channels, and the
+    taps are then added at their offsets. Same weights, same result up to float
+    rounding; part of the fast path.
+    """
+    batch, channels, height, width = x.shape
+    kernel = layer.kernel_size[0]
+    rows = x.permute(0, 2, 3, 1).reshape(batch * height * width, channels)
+    taps = torch.matmul(layer.weight.reshape(channels, kernel * kernel).t(), rows.t())
+    image = _ShiftAdd.apply(taps.view(kernel * kernel, batch, height, width), kernel)
+    return (image + layer.bias)[:, None]
+
+
 class ImageDecoder(nn.Module):
     """A decoder of AE or RAED: a (B, latent) vector to a (B, 1, 40, 40) image in [0, 1]."""
 
@@ -161,10 +206,19 @@ class ImageDecoder(nn.Module):
         """Build the transposed convolutions of ``rows`` from a latent_dim x 1 x 1 input."""
         super().__init__()
         self.layers = nn.Sequential(*_conv_stack(rows, latent_dim, True, name))
+        # Fast path switch (set by the Representation); it changes no weight.
+        self.gemm_output_layer = False
 
     def forward(self, z):
         """Decode: reshape z to a 1 x 1 image, deconvolve, squash into [0, 1]."""
-        return torch.sigmoid(self.layers(z[:, :, None, None]))
+        image = z[:, :, None, None]
+        last = self.layers[-1]
+        if (self.gemm_output_layer and last.out_channels == 1 and last.stride == (1, 1)
+                and last.in_channels >= GEMM_OUTPUT_MIN_CHANNELS):
+            image = single_channel_transposed_conv(self.layers[:-1](image), last)
+        else:
+            image = self.layers(image)
+        return torch.sigmoid(image)
 
 
 def from_dict(values):

@@ -74,6 +74,7 @@ class Representation:
             # Only the 4-D convolution weights change layout; linear layers are untouched.
             self.encoder.to(memory_format=torch.channels_last)
             self.decoder.to(memory_format=torch.channels_last)
+            self.decoder.gemm_output_layer = True
         self.optimizer = torch.optim.Adam(
             list(self.encoder.parameters()) + list(self.decoder.parameters()),
             lr=self.config.learning_rate, betas=tuple(self.config.adam_betas))
