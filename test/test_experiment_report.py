@@ -97,3 +97,16 @@ def test_progress_bar_reports_eta_from_this_sessions_rate():
     assert line.endswith('1m00s ETA 2m00s')
     bar.update(2, 1, 200)
     assert stream.getvalue().count('\n') == 1
+
+
+def test_settings_table_states_every_departure_from_the_defaults():
+    defaults = {'aurora.iterations': 15000, 'aurora.target_size': 8000,
+                'aurora.batch_size': 256, 'training.max_epochs': 5000,
+                'training.max_train_samples': None, 'cell.hz': 100, 'seed': 0}
+    used = dict(defaults, **{'aurora.iterations': 300, 'training.max_train_samples': 2000,
+                             'seed': 7})
+    table = report.settings_table(used, defaults)
+    assert '| `aurora.iterations` | 300 | 15000 |' in table
+    assert '| `aurora.batch_size` | 256 | 256 |' in table  # key setting, kept
+    assert '| `training.max_train_samples` | 2000 | None |' in table
+    assert 'cell.hz' not in table and 'seed' not in table  # unchanged / per run

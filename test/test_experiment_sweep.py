@@ -95,6 +95,17 @@ def test_calling_again_skips_finished_runs(sweep):
     assert len(summary.read_csv(out / 'summary.csv')) == 4
 
 
+def test_dry_run_lists_every_run_with_its_seed_and_state(sweep, capsys):
+    config, out = sweep
+    argv = _argv(config, out, 'ae,raed,raed-lin', '0,1', ('--dry-run',))
+    assert cli.main(argv) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert len(lines) == 6
+    assert f'raed_p1.000_rep0\tseed {plan.seed_for("raed", 1.0, 0)}\tfinished' in lines
+    assert f'raed-lin_p0.000_rep0\tseed {plan.seed_for("raed-lin", 0.0, 0)}\tto run' in lines
+    assert not (summary.runs_dir(out) / 'raed-lin_p0.000_rep0').exists()
+
+
 def test_changed_settings_in_the_same_directory_are_refused(sweep, capsys):
     config, out = sweep
     assert cli.main(_argv(config, out, extra=('--iterations', '7'))) == 2
@@ -107,29 +118,36 @@ def test_a_stopped_sweep_resumes_to_the_collection_of_an_uninterrupted_one(sweep
     name = 'raed_p1.000_rep0'
     command = [sys.executable, '-m', 'raed_ros.cli'] + _argv(config, out, 'raed', '1',
                                                              ('--jobs', '1'))
-    child = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    errors = tmp_path / 'sweep.err'
+    log = out / 'logs' / f'{name}.log'
+
+    def story():
+        return errors.read_text() + (log.read_text() if log.is_file() else '')
+
+    with open(errors, 'wb') as stream:
+        child = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=stream)
     try:
         deadline = time.monotonic() + DEADLINE_S
         while scheduler.iterations_done(out / 'runs' / name, 99) < 3:
-            assert child.poll() is None, child.stderr.read().decode()
-            assert time.monotonic() < deadline, 'the run made no progress'
+            assert child.poll() is None, story()
+            assert time.monotonic() < deadline, 'the run made no progress\n' + story()
             time.sleep(0.1)
         child.send_signal(signal.SIGTERM)
-        assert child.wait(timeout=DEADLINE_S) == 130
+        assert child.wait(timeout=DEADLINE_S) == 130, story()
     finally:
         if child.poll() is None:
             child.kill()
             child.wait()
-        child.stderr.close()
     run_dir = summary.runs_dir(out) / name
-    assert (run_dir / 'checkpoint.pt').is_file() and not (run_dir / 'summary.json').exists()
+    assert (run_dir / 'checkpoint.pt').is_file(), story()
+    assert not (run_dir / 'summary.json').exists(), story()
 
-    assert cli.main(_argv(config, out, 'raed', '1', ('--jobs', '1'))) == 0
-    assert 'resuming' in (out / 'logs' / f'{name}.log').read_text()
+    assert cli.main(_argv(config, out, 'raed', '1', ('--jobs', '1'))) == 0, story()
+    assert 'resuming' in log.read_text()
     with np.load(run_dir / 'collection.npz') as resumed, \
             np.load(summary.runs_dir(reference) / name / 'collection.npz') as uninterrupted:
         for key in ('controllers', 'bds', 'episode_ids'):
-            assert np.array_equal(resumed[key], uninterrupted[key]), key
+            assert np.array_equal(resumed[key], uninterrupted[key]), f'{key}\n{story()}'
 
 
 def test_runs_are_pinned_to_disjoint_cores():

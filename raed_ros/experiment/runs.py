@@ -62,12 +62,13 @@ def to_yaml(run_config):
     return yaml.safe_dump({'/**': {'ros__parameters': tree}}, sort_keys=False)
 
 
-def write_config(run_config, path):
+def write_config(run_config, path, check_only=False):
     """
     Write the job's config to ``path``, or check it matches the one already there.
 
     Raises ValueError when an earlier call of the sweep wrote a different config
-    for the same run, naming the parameters that differ.
+    for the same run, naming the parameters that differ. ``check_only`` writes
+    nothing (a dry run).
     """
     path = pathlib.Path(path)
     text = to_yaml(run_config)
@@ -78,6 +79,8 @@ def write_config(run_config, path):
         if changed:
             raise ValueError(f'{path} was written by an earlier sweep with other settings '
                              f'({", ".join(changed)}); use another --out')
+        return path
+    if check_only:
         return path
     path.parent.mkdir(parents=True, exist_ok=True)
     temporary = path.with_suffix('.tmp')

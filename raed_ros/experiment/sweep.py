@@ -109,7 +109,8 @@ def build_tasks(args):
     configs = [runs.job_config(job, preset, overrides) for job in jobs]
     tasks, skipped, skipped_iterations = [], 0, 0
     for job, config in zip(jobs, configs):
-        config_path = runs.write_config(config, out / 'configs' / f'{job.name}.yaml')
+        config_path = runs.write_config(config, out / 'configs' / f'{job.name}.yaml',
+                                        check_only=args.dry_run)
         run_dir = summary.runs_dir(out) / job.name
         iterations = int(config.aurora.resolved_iterations(config.scenario))
         if runs.read_summary(run_dir) is not None:
