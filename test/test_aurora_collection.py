@@ -119,3 +119,31 @@ def test_threshold_update_direction():
     assert updated_threshold(1.0, 100, 8000, 5e-6) < 1.0
     assert updated_threshold(1.0, 9000, 8000, 5e-6) == pytest.approx(1.005)
     assert updated_threshold(1.0, 8000, 8000, 5e-6) == 1.0
+
+
+def _brute_novel(candidates, members, threshold):
+    accepted = np.zeros(len(candidates), dtype=bool)
+    for index, point in enumerate(candidates):
+        others = np.concatenate([members, candidates[accepted]])
+        accepted[index] = bool(np.all(np.sum((others - point) ** 2, axis=1) > threshold ** 2))
+    return accepted
+
+
+@pytest.mark.parametrize('layout', ['uniform', 'clustered', 'lattice'])
+def test_grid_search_agrees_with_brute_force(layout):
+    rng = np.random.default_rng({'uniform': 0, 'clustered': 1, 'lattice': 2}[layout])
+    for _ in range(5):
+        if layout == 'uniform':
+            members, candidates = rng.uniform(-3, 3, size=(300, 2)), rng.uniform(-4, 4, (60, 2))
+            threshold = 0.2
+        elif layout == 'clustered':
+            members = rng.normal(0, 1e-3, size=(300, 2))
+            candidates = rng.normal(0, 1e-3, size=(60, 2))
+            threshold = 3e-4
+        else:  # points exactly L apart on a lattice: ties must not be novel
+            members = np.stack(np.meshgrid(np.arange(10.0), np.arange(10.0)), -1).reshape(-1, 2)
+            members = members * 0.25
+            candidates = members[rng.choice(len(members), 40)] + [0.25, 0.0]
+            threshold = 0.25
+        expected = _brute_novel(candidates, members, threshold)
+        assert np.array_equal(novel_mask(candidates, members, threshold), expected)

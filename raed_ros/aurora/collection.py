@@ -5,9 +5,11 @@ A candidate joins when the distance from its BD to the nearest BD already in
 the collection exceeds the threshold L (Algorithm 1, ADD). Candidates of one
 batch are tried one after another, so each competes with those accepted before
 it. The distances are computed with numpy against the whole collection at once
-(exact per-axis differences, so identical BDs are exactly 0 apart); only the
-competition inside a chunk of candidates is a Python loop, and it only does
-work for the candidates it accepts.
+(exact per-axis differences, so identical BDs are exactly 0 apart); in 2-D
+(Table 1) only the members in the 3 x 3 grid cells of side L around each
+candidate are measured, which gives the same answer for a fraction of the
+work. Only the competition inside a chunk of candidates is a Python loop, and
+it only does work for the candidates it accepts.
 """
 
 import numpy as np
@@ -16,6 +18,10 @@ import numpy as np
 # enough to amortise numpy calls, small enough that the (chunk x N) matrix stays
 # a few MB at N = 8000.
 REBUILD_CHUNK = 256
+# Grid cells are this much larger than L so that float rounding in x / cell
+# can never put two BDs within L of each other more than one cell apart.
+GRID_MARGIN = 1e-6
+OFFSETS = np.array([(dx, dy) for dx in (-1, 0, 1) for dy in (-1, 0, 1)], dtype=np.int64)
 
 
 def squared_distances(points, others):
@@ -25,6 +31,56 @@ def squared_distances(points, others):
         difference = points[:, axis, None] - others[None, :, axis]
         total += difference * difference
     return total
+
+
+def _cells(points, size):
+    return np.floor(points / size).astype(np.int64)
+
+
+def _near_members(candidates, members, threshold):
+    """
+    Return which candidates have a member within ``threshold`` (2-D grid search).
+
+    Members are bucketed in square cells a hair larger than the threshold, so
+    any member within it lies in the candidate's cell or one of its 8
+    neighbours; only those pairs are measured, with the same arithmetic as
+    :func:`squared_distances`. Returns None when a grid does not apply (other
+    dimensionality, or a threshold so small that cell indices would overflow).
+    """
+    if candidates.shape[1] != 2 or not threshold > 0.0:
+        return None
+    size = threshold * (1.0 + GRID_MARGIN)
+    low = np.minimum(candidates.min(axis=0), members.min(axis=0))
+    high = np.maximum(candidates.max(axis=0), members.max(axis=0))
+    span = np.floor((high - low) / size) + 3
+    if not np.isfinite(span).all() or span[0] * span[1] > 2.0 ** 60:
+        return None
+    stride = int(span[1])
+    member_cells = _cells(members - low, size) + 1
+    member_keys = member_cells[:, 0] * stride + member_cells[:, 1]
+    order = np.argsort(member_keys, kind='stable')
+    keys, starts, counts = np.unique(member_keys[order], return_index=True, return_counts=True)
+    candidate_cells = _cells(candidates - low, size) + 1
+    neighbours = (candidate_cells[:, 0, None] + OFFSETS[None, :, 0]) * stride \
+        + candidate_cells[:, 1, None] + OFFSETS[None, :, 1]
+    slot = np.clip(np.searchsorted(keys, neighbours), 0, len(keys) - 1)
+    found = keys[slot] == neighbours
+    pair_counts = np.where(found, counts[slot], 0).ravel()
+    total = int(pair_counts.sum())
+    near = np.zeros(len(candidates), dtype=bool)
+    if total == 0:
+        return near
+    owner = np.repeat(np.repeat(np.arange(len(candidates)), len(OFFSETS)), pair_counts)
+    first = np.repeat(np.where(found, starts[slot], 0).ravel(), pair_counts)
+    ends = np.cumsum(pair_counts)
+    within_run = np.arange(total) - np.repeat(ends - pair_counts, pair_counts)
+    partner = order[first + within_run]
+    difference = candidates[owner, 0] - members[partner, 0]
+    distance = difference * difference
+    difference = candidates[owner, 1] - members[partner, 1]
+    distance += difference * difference
+    near[owner[distance <= threshold * threshold]] = True
+    return near
 
 
 def novel_mask(candidates, members, threshold):
@@ -39,8 +95,10 @@ def novel_mask(candidates, members, threshold):
     members = np.asarray(members, dtype=np.float64)
     limit = float(threshold) ** 2
     blocked = np.zeros(len(candidates), dtype=bool)
-    if len(members):
-        blocked = squared_distances(candidates, members).min(axis=1) <= limit
+    if len(members) and len(candidates):
+        blocked = _near_members(candidates, members, float(threshold))
+        if blocked is None:
+            blocked = squared_distances(candidates, members).min(axis=1) <= limit
     within = squared_distances(candidates, candidates) <= limit
     accepted = np.zeros(len(candidates), dtype=bool)
     for index in np.flatnonzero(~blocked):
@@ -126,19 +184,22 @@ class Collection:
         if len(bds) != self._size:
             raise ValueError(f'rebuild: got {len(bds)} BDs for {self._size} members')
         kept = rebuild_mask(bds, threshold)
-        data = {name: self[name] for name in self._data}
-        data['bds'] = bds
-        self._data = {}
-        self._size = 0
-        self._append({name: value[kept] for name, value in data.items()})
+        count = int(kept.sum())
+        for name, array in self._data.items():
+            source = bds if name == 'bds' else array[:self._size]
+            array[:count] = source[kept]
+        self._size = count
         return kept
+
+    def _reserve(self, rows, capacity):
+        self._data = {name: np.empty((max(capacity, 16),) + np.shape(value)[1:],
+                                     dtype=np.asarray(value).dtype)
+                      for name, value in rows.items()}
 
     def _append(self, rows):
         count = len(rows['bds'])
         if not self._data:
-            self._data = {name: np.empty((max(count, 16),) + np.shape(value)[1:],
-                                         dtype=np.asarray(value).dtype)
-                          for name, value in rows.items()}
+            self._reserve(rows, count)
         if set(rows) != set(self._data):
             raise ValueError(f'collection fields {sorted(rows)} != {sorted(self._data)}')
         needed = self._size + count
@@ -162,5 +223,8 @@ class Collection:
         """Rebuild a collection from :meth:`arrays` output (order preserved)."""
         collection = cls()
         if arrays and len(next(iter(arrays.values()))):
-            collection._append({name: np.asarray(value) for name, value in arrays.items()})
+            rows = {name: np.asarray(value) for name, value in arrays.items()}
+            # Room to grow, as a collection built by adds would have.
+            collection._reserve(rows, 2 * len(rows['bds']))
+            collection._append(rows)
         return collection
