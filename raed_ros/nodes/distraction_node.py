@@ -30,8 +30,8 @@ class DistractionNode(Node):
         from raed_ros.cell import draw_distraction
         self._draw = draw_distraction
         self.verdicts = self.create_publisher(DiagnosticArray, topics.DISTRACTIONS, qos.EPISODE)
-        self.create_subscription(JointState, topics.CONTROLLER_TARGETS, self.on_command,
-                                 qos.EPISODE)
+        self.commands = self.create_subscription(JointState, topics.CONTROLLER_TARGETS,
+                                                 self.on_command, qos.EPISODE)
         self.get_logger().info(f'{self.run.scenario}: stochasticity {self.run.stochasticity}, '
                                f'seed {self.run.seed}')
 
@@ -55,7 +55,7 @@ def main(args=None):
     executor.add_node(node)
     try:
         while not stop:
-            executor.spin_once(timeout_sec=runtime.SPIN_SLICE_S)
+            runtime.spin_slice(executor, [node.commands])
     finally:
         runtime.finish(node, executor)
     return 0

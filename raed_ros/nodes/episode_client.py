@@ -37,6 +37,7 @@ class EpisodeClient:
                                                qos.EPISODE)
         self.applied = node.create_subscription(DiagnosticArray, topics.APPLIED_DISTRACTION,
                                                 self.on_applied, qos.EPISODE)
+        self.subscriptions = (self.images, self.truths, self.applied)
         self.outstanding = set()
         self.completed = 0
         self.observations, self.ground_truths, self.distractions = {}, {}, {}
@@ -118,7 +119,8 @@ class EpisodeClient:
             for episode_id, controller in todo:
                 self.commands.publish(convert.controller_to_joint_state(controller, episode_id))
             if runtime.spin_until(self.executor, self._complete, self.stop,
-                                  self.params['result_timeout_s']) or self.stop:
+                                  self.params['result_timeout_s'],
+                                  self.subscriptions) or self.stop:
                 break
             todo = [(e, c) for e, c in todo if not self._has_result(e)]
             self.node.get_logger().warning(

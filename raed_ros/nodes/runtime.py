@@ -164,11 +164,38 @@ def warn_undeclared(node):
         node.get_logger().warning(f'ignoring unknown parameter(s): {", ".join(unknown)}')
 
 
-def spin_until(executor, done, stop, timeout_s):
+def drain(subscriptions):
+    """
+    Take and handle every message already queued on ``subscriptions``; return the count.
+
+    The executor costs ~0.25 ms per message in these wheels (it rebuilds its
+    wait set on every spin_once); a batch of 256 episodes is 1000+ messages,
+    so after each spin the queues are emptied directly, ~0.05 ms a message.
+    """
+    taken = 0
+    for subscription in subscriptions:
+        while True:
+            with subscription.handle:
+                result = subscription.handle.take_message(subscription.msg_type,
+                                                          subscription.raw)
+            if result is None:
+                break
+            subscription.callback(result[0])
+            taken += 1
+    return taken
+
+
+def spin_slice(executor, subscriptions, timeout_s=SPIN_SLICE_S):
+    """Handle what is ready (waiting up to ``timeout_s`` for something), then drain."""
+    executor.spin_once(timeout_sec=timeout_s)
+    return drain(subscriptions)
+
+
+def spin_until(executor, done, stop, timeout_s, subscriptions=()):
     """Spin until ``done()`` is true, a stop is requested or ``timeout_s`` passes."""
     deadline = time.monotonic() + timeout_s
     while not done():
         if stop or time.monotonic() > deadline or not rclpy.ok():
             return False
-        executor.spin_once(timeout_sec=SPIN_SLICE_S)
+        spin_slice(executor, subscriptions)
     return True

@@ -103,6 +103,7 @@ class SimulatorNode(Node):
             return
         if episode_id not in self.done:
             self.verdicts[episode_id] = distraction
+            self.last_arrival = time.monotonic()
 
     def ready_batch(self):
         """Return the episode ids that can run now (their verdict is known or not needed)."""
@@ -130,7 +131,9 @@ class SimulatorNode(Node):
         """Evaluate the episodes and publish their observations and ground truth."""
         controllers = np.array([self.pending[e][0] for e in episode_ids])
         distractions = [self.verdicts.get(e) for e in episode_ids]
+        tick = time.perf_counter()
         episodes = self.simulator.evaluate(controllers, distractions)
+        sim_s = time.perf_counter() - tick
         for episode_id, episode in zip(episode_ids, episodes):
             self.observations.publish(convert.observation_to_image(
                 episode.observation, episode_id, self.params['camera_frame'],
@@ -144,6 +147,8 @@ class SimulatorNode(Node):
             self.done[episode_id] = None
         while len(self.done) > REMEMBERED_EPISODES:
             self.done.popitem(last=False)
+        self.get_logger().debug(f'ran {len(episode_ids)} episodes: simulation {sim_s:.3f} s, '
+                                f'publishing {time.perf_counter() - tick - sim_s:.3f} s')
 
     def close(self):
         """Stop the Simulator's workers."""
@@ -157,8 +162,9 @@ def main(args=None):
     executor.add_node(node)
     try:
         node.settle(executor)
+        subscriptions = [node.command_sub, node.distraction_sub]
         while not stop:
-            executor.spin_once(timeout_sec=node.params['batch_idle_s'] / 2)
+            runtime.spin_slice(executor, subscriptions, node.params['batch_idle_s'] / 2)
             if node.pending:
                 batch = node.ready_batch()
                 if batch:
