@@ -107,7 +107,7 @@ def _conv_stack(rows, in_channels, transposed, name):
     for index, (filters, kernel, stride) in enumerate(rows):
         layers.append(conv(in_channels, filters, kernel, stride))
         if index < len(rows) - 1:
-            layers.append(nn.LeakyReLU(LEAKY_SLOPE))
+            layers.append(nn.LeakyReLU(LEAKY_SLOPE, inplace=True))  # one tensor less per layer
         in_channels = filters
     return layers
 
@@ -135,7 +135,7 @@ class ControllerEncoder(nn.Module):
         for index, width in enumerate(widths):
             layers.append(nn.Linear(controller_dim, width))
             if index < len(widths) - 1:
-                layers.append(nn.LeakyReLU(LEAKY_SLOPE))
+                layers.append(nn.LeakyReLU(LEAKY_SLOPE, inplace=True))
             controller_dim = width
         self.layers = nn.Sequential(*layers)
 

@@ -26,6 +26,9 @@ import torch
 
 FORMAT = 'raed_ros.models.representation/1'
 CONTROLLER_METHODS = ('raed', 'raed-kl', 'raed-lin')
+# Rounding of a renderer may leave a pixel a hair outside [0, 1]; such values are
+# clipped, anything further out is an error.
+PIXEL_SLACK = 1e-5
 
 
 class Representation:
@@ -99,8 +102,10 @@ class Representation:
             if observations.shape[1:] != paper.OBSERVATION_SHAPE:
                 raise ValueError(f'observations: expected images of shape '
                                  f'{paper.OBSERVATION_SHAPE}, got {observations.shape[1:]}')
-            if observations.size and (observations.min() < 0 or observations.max() > 1):
+            if observations.size and (observations.min() < -PIXEL_SLACK
+                                      or observations.max() > 1 + PIXEL_SLACK):
                 raise ValueError('observations: pixel values must be in [0, 1]')
+            observations = np.clip(observations, 0.0, 1.0)
             if n is not None and len(observations) != n:
                 raise ValueError(f'observations: {len(observations)} images for {n} '
                                  'controllers')
@@ -285,7 +290,12 @@ class Representation:
                              f'{error}') from error
         self.fits = int(state['fits'])
         self._rng.bit_generator.state = state['rng']
-        self._noise.set_state(state['noise_rng'])
+        try:
+            self._noise.set_state(state['noise_rng'])
+        except RuntimeError:
+            # Saved on another device kind (CPU and CUDA generators differ): KL sampling
+            # continues from a seed drawn from the restored numpy Generator instead.
+            self._noise.manual_seed(training.seed_from(self._rng))
 
     def save(self, path):
         """Write :meth:`state_dict` to ``path`` atomically (temp file + rename)."""

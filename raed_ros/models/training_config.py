@@ -59,6 +59,8 @@ class TrainingConfig:
 
     def __post_init__(self):
         """Validate every field; a bad value raises ValueError naming it."""
+        if isinstance(self.adam_betas, list):   # from JSON / YAML
+            self.adam_betas = tuple(self.adam_betas)
         validate(self)
 
 
