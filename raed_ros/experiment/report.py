@@ -129,12 +129,15 @@ def settings_table(used, defaults):
 
 
 def markdown(rows, figure_links, command=None, session_wall_s=None, jobs=1, iterations=None,
-             overhead_s=0.0, settings=None):
+             overhead_s=0.0, settings=None, code=()):
     """Return the full generated report of one scenario's sweep."""
     scenario = rows[0]['scenario']
     parts = [f'### {figures.TITLES[scenario]}: measured']
     if command:
         parts.append(f'Command: `{command}`')
+    if code:
+        parts.append('Code (`git describe --dirty` when runs started): '
+                     + ', '.join(f'`{c}`' for c in code))
     if settings:
         parts += ['Run settings (the rest as the paper / the documented defaults):', settings]
     if session_wall_s is not None:

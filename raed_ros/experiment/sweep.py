@@ -16,6 +16,7 @@ import pathlib
 import re
 import shlex
 import shutil
+import subprocess
 import sys
 import time
 
@@ -23,6 +24,7 @@ from raed_ros import paper
 from raed_ros import run_config as run_config_io
 from raed_ros.experiment import figures, plan, report, runs, scheduler, summary
 
+_PACKAGE_ROOT = pathlib.Path(__file__).resolve().parents[1]
 # The methods each scenario was evaluated with in the paper (Sec. 4.4: RAED-KLPENALTY
 # is omitted from the air-hockey task); any of paper.METHODS may be given in either.
 PAPER_METHODS = {'object_arrangement': ('ae', 'raed', 'raed-lin', 'raed-kl'),
@@ -164,7 +166,7 @@ def run_sweep(args):
     session = {'argv': ['raed', 'experiment'] + sys.argv[2:] if _called_as_cli() else None,
                'started': datetime.datetime.now(datetime.timezone.utc).isoformat(),
                'jobs': args.jobs, 'threads': threads, 'via': args.via,
-               'runs_started': len(tasks)}
+               'runs_started': len(tasks), 'code': _code_version()}
     outcomes = {}
     try:
         outcomes = scheduler.run_tasks(tasks, args.jobs, done_runs=skipped,
@@ -183,6 +185,15 @@ def run_sweep(args):
               f'(logs in {out / "logs"}); call again to retry them', file=sys.stderr)
         return 1
     return 0
+
+
+def _code_version():
+    # Which code made the runs: the commit, '-dirty' when the tree had local edits.
+    try:
+        return subprocess.run(['git', 'describe', '--always', '--dirty'], cwd=_PACKAGE_ROOT,
+                              capture_output=True, text=True, timeout=10).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
 
 
 def _called_as_cli():
@@ -244,9 +255,11 @@ def write_report(out, results_page=None, figures_to=None):
     overhead = _process_overhead(rows, sessions)
     command = shlex.join(argv) if argv else None
     settings = _settings(out, rows[0])
+    versions = list(dict.fromkeys(s['code'] for s in sessions
+                                  if s.get('code') and s.get('runs_started')))
     links = [(p.stem, f'figures/{p.name}') for p in paths]
     text = report.markdown(rows, links, command, wall, jobs, overhead_s=overhead,
-                           settings=settings)
+                           settings=settings, code=versions)
     (out / 'report.md').write_text(text)
     print(f'raed experiment: {len(rows)} runs -> {out / "summary.csv"}, {out / "report.md"}, '
           f'{len(paths)} figures in {out / "figures"}', file=sys.stderr)
@@ -260,7 +273,7 @@ def write_report(out, results_page=None, figures_to=None):
             base = os.path.relpath(folder, page.parent)
             links = [(p.stem, f'{base}/{p.name}') for p in paths]
             text = report.markdown(rows, links, command, wall, jobs, overhead_s=overhead,
-                                   settings=settings)
+                                   settings=settings, code=versions)
         old = page.read_text() if page.is_file() else ''
         page.write_text(report.splice(old, rows[0]['scenario'], text))
         print(f'raed experiment: report spliced into {page}', file=sys.stderr)
