@@ -46,8 +46,8 @@ def add_arguments(parser):
     parser.add_argument('--base-seed', type=int, default=0,
                         help='added to every run seed (default: %(default)s)')
     parser.add_argument('--out', help='sweep directory (required to run)')
-    parser.add_argument('--jobs', type=int, default=os.cpu_count() or 1,
-                        help='runs at a time (default: cores = %(default)s)')
+    parser.add_argument('--jobs', type=int, default=len(scheduler.usable_cores()),
+                        help='runs at a time (default: usable cores = %(default)s)')
     parser.add_argument('--threads', type=int,
                         help='torch threads per run (default: cores // jobs, at least 1)')
     parser.add_argument('--via', choices=('inprocess', 'graph'), default='inprocess',
@@ -100,7 +100,7 @@ def build_tasks(args):
     jobs = plan.make_plan(args.scenario, methods, levels, args.reps, args.base_seed)
     if args.jobs < 1:
         raise ValueError(f'--jobs: must be at least 1, got {args.jobs}')
-    threads = args.threads or max(1, (os.cpu_count() or 1) // args.jobs)
+    threads = args.threads or max(1, len(scheduler.usable_cores()) // args.jobs)
     if threads < 1:
         raise ValueError(f'--threads: must be at least 1, got {threads}')
     overrides = _overrides(args)
