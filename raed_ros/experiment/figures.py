@@ -175,10 +175,10 @@ def _save(figure, path):
 def all_figures(rows, runs_folder, folder):
     """Draw every figure of one scenario's sweep into ``folder``; return their paths."""
     folder = pathlib.Path(folder)
+    name = 'positions.png' if rows[0]['scenario'] == 'object_arrangement' else 'trajectories.png'
     paths = [diversity_figure(rows, folder / 'diversity.png'),
              no_move_figure(rows, folder / 'no_move.png'),
+             behaviour_figure(rows, runs_folder, folder / name),
              diversity_figure(rows, folder / 'diversity_as_happened.png', '_as_happened'),
              no_move_figure(rows, folder / 'no_move_as_happened.png', '_as_happened')]
-    name = 'positions.png' if rows[0]['scenario'] == 'object_arrangement' else 'trajectories.png'
-    paths.append(behaviour_figure(rows, runs_folder, folder / name))
     return [p for p in paths if p is not None]
