@@ -112,18 +112,13 @@ def drive(node, recorder, search, stop):
 def main(args=None):
     """Run the AURORA node; exit 0 when the run is complete or stopped cleanly."""
     from raed_ros.aurora import runner
-    from raed_ros.aurora.recorder import simulator_clean_evaluator
-    from raed_ros.cell import Simulator
     stop, executor = runtime.start(args)
     node = AuroraNode(executor, stop)
     executor.add_node(node)
     logger = node.get_logger()
-    # The metrics' distraction-free re-evaluation is analysis, not part of the
-    # robot's loop: the recorder runs it here, on a Simulator whose workers
-    # boot while the graph comes up.
-    clean = Simulator(node.run.scenario, config=node.run.cell)
+    # The metrics' distraction-free re-evaluation runs on the simulator node too.
     recorder = runner.RunRecorder(node.params['out_dir'], node.run,
-                                  clean_evaluator=simulator_clean_evaluator(clean))
+                                  clean_evaluator=node.client.clean_evaluate)
     try:
         search = runner._start_or_resume(node.run, recorder, node.params['resume'])
         if search.done and recorder.path('summary').is_file():
@@ -141,7 +136,6 @@ def main(args=None):
         logger.error(str(error))
         return 2
     finally:
-        clean.close()
         runtime.finish(node, executor)
 
 

@@ -16,6 +16,10 @@ from diagnostic_msgs.msg import DiagnosticArray
 from raed_ros.nodes import convert, qos, runtime, topics
 from sensor_msgs.msg import Image, JointState, PointCloud2
 
+# Episode ids of distraction-free re-evaluations start here, far above any id
+# AURORA gives out (15000 iterations x 256 = 3.84e6) and below the stamp limit.
+CLEAN_EPISODE_IDS = 10 ** 15
+
 
 class EpisodeClient:
     """Runs batches of episodes through the graph from inside a node."""
@@ -30,6 +34,9 @@ class EpisodeClient:
         self._ground_truth_cls, self._distraction_cls = GroundTruth, Distraction
         self.commands = node.create_publisher(JointState, topics.CONTROLLER_TARGETS,
                                               qos.EPISODE)
+        self.clean_commands = node.create_publisher(JointState, topics.CLEAN_TARGETS,
+                                                    qos.EPISODE)
+        self._next_clean_id = CLEAN_EPISODE_IDS
         image_qos = qos.observation_qos(params['observation_reliability'])
         self.images = node.create_subscription(Image, topics.OBSERVATION, self.on_image,
                                                image_qos)
@@ -47,6 +54,7 @@ class EpisodeClient:
         def matched():
             return (self.commands.get_subscription_count()
                     >= self.params['expected_command_subscribers']
+                    and self.clean_commands.get_subscription_count() > 0
                     and self.images.get_publisher_count() > 0
                     and self.truths.get_publisher_count() > 0
                     and self.applied.get_publisher_count() > 0)
@@ -103,13 +111,17 @@ class EpisodeClient:
     def _complete(self):
         return self.completed == len(self.outstanding)
 
-    def evaluate(self, episode_ids, controllers):
+    def evaluate(self, episode_ids, controllers, clean=False):
         """
         Run the episodes through the graph; return ``(ids, observations, truths)``.
 
         Only complete results (observation and ground truth) are returned, in
         the order of ``episode_ids``; a stop request returns what has arrived.
+        ``clean``: send them on ``clean_targets`` (run distraction-free, not
+        stoppable: the metrics need every one).
         """
+        publisher = self.clean_commands if clean else self.commands
+        stop = runtime.StopFlag() if clean else self.stop
         episode_ids = [int(e) for e in episode_ids]
         self.outstanding = set(episode_ids)
         self.completed = 0
@@ -117,10 +129,9 @@ class EpisodeClient:
         todo = list(zip(episode_ids, controllers))
         for attempt in range(self.params['max_resends'] + 1):
             for episode_id, controller in todo:
-                self.commands.publish(convert.controller_to_joint_state(controller, episode_id))
-            if runtime.spin_until(self.executor, self._complete, self.stop,
-                                  self.params['result_timeout_s'],
-                                  self.subscriptions) or self.stop:
+                publisher.publish(convert.controller_to_joint_state(controller, episode_id))
+            if runtime.spin_until(self.executor, self._complete, stop,
+                                  self.params['result_timeout_s'], self.subscriptions) or stop:
                 break
             todo = [(e, c) for e, c in todo if not self._has_result(e)]
             self.node.get_logger().warning(
@@ -134,3 +145,19 @@ class EpisodeClient:
         self.outstanding, self.completed = set(), 0
         self.observations, self.ground_truths, self.distractions = {}, {}, {}
         return result
+
+    def clean_evaluate(self, controllers):
+        """
+        Return the ground truths of ``controllers`` run without distraction.
+
+        The run recorder's ``clean_evaluator`` (the metrics' distraction-free
+        re-evaluation): the episodes go to the simulator on ``clean_targets``
+        under ids from ``CLEAN_EPISODE_IDS`` on, apart from AURORA's ids.
+        """
+        ids = range(self._next_clean_id, self._next_clean_id + len(controllers))
+        self._next_clean_id += len(controllers)
+        done, _, truths = self.evaluate(ids, controllers, clean=True)
+        if len(done) != len(controllers):
+            raise RuntimeError(f'clean re-evaluation: {len(controllers) - len(done)} of '
+                               f'{len(controllers)} episodes never came back')
+        return truths

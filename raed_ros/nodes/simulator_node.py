@@ -77,6 +77,8 @@ class SimulatorNode(Node):
             self.get_logger().info('distraction node found')
         self.command_sub = self.create_subscription(
             JointState, topics.CONTROLLER_TARGETS, self.on_command, qos.EPISODE)
+        self.clean_sub = self.create_subscription(
+            JointState, topics.CLEAN_TARGETS, self.on_clean_command, qos.EPISODE)
         self.get_logger().info(f'ready: {self.run.scenario}, {self.spec.controller_dim} '
                                f'joint targets per episode')
 
@@ -92,6 +94,13 @@ class SimulatorNode(Node):
             return
         self.last_arrival = time.monotonic()
         self.pending[episode_id] = (controller, self.last_arrival)
+
+    def on_clean_command(self, msg):
+        """Queue a target to run distraction-free (the metrics' re-evaluation)."""
+        before = len(self.pending)
+        self.on_command(msg)
+        if len(self.pending) > before:
+            self.verdicts[next(reversed(self.pending))] = None
 
     def on_distraction(self, msg):
         """Remember an episode's distraction verdict."""
@@ -117,7 +126,7 @@ class SimulatorNode(Node):
             self.free_logged = True
         ready = []
         for episode_id, (_, arrival) in self.pending.items():
-            if not with_distractions or episode_id in self.verdicts:
+            if episode_id in self.verdicts or not with_distractions:
                 ready.append(episode_id)
             elif now - arrival > self.params['distraction_timeout_s']:
                 self.get_logger().warning(f'episode {episode_id}: no distraction verdict '
@@ -162,7 +171,7 @@ def main(args=None):
     executor.add_node(node)
     try:
         node.settle(executor)
-        subscriptions = [node.command_sub, node.distraction_sub]
+        subscriptions = [node.command_sub, node.clean_sub, node.distraction_sub]
         while not stop:
             runtime.spin_slice(executor, subscriptions, node.params['batch_idle_s'] / 2)
             if node.pending:

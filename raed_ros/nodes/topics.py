@@ -6,6 +6,7 @@ Episode topics carry one message per episode, stamped with the episode id
 """
 
 CONTROLLER_TARGETS = 'controller_targets'   # sensor_msgs/JointState, aurora -> sim, distraction
+CLEAN_TARGETS = 'clean_targets'             # sensor_msgs/JointState, aurora -> sim, no DI
 DISTRACTIONS = 'distractions'               # diagnostic_msgs/DiagnosticArray, distraction -> sim
 OBSERVATION = 'observation'                 # sensor_msgs/Image, sim -> aurora
 GROUND_TRUTH = 'ground_truth'               # sensor_msgs/PointCloud2, sim -> aurora
