@@ -74,6 +74,9 @@ def test_estimate_scales_measured_time_per_iteration():
     table = report.estimate_table(rows, jobs=2, iterations=100)
     # 6.05 s / iteration x 100 iterations = 605 s per run; x 25 runs / 2 jobs = 7562 s
     assert '| AE | 4 | 10m05s | 100 | 2h06m |' in table
+    # The paper's other arrangement methods, not run, are priced like what was measured.
+    assert '| RAED-KLPENALTY | 0 (priced as the mean) | 10m05s | 100 | 2h06m |' in table
+    assert table.endswith('| all (4 methods) | | | | 8h24m (336% of the 2h30m target) |')
 
 
 def test_splice_replaces_only_its_block():

@@ -19,6 +19,10 @@ LEVEL_RESOLUTION = 1000
 MAX_REPS = 100
 DEFAULT_LEVELS = (0.0, 0.25, 0.5, 0.75, 1.0)  # Fig. 3 / Fig. 6 x-axis
 DEFAULT_REPS = 5                               # Sec. 4.3: "5 repetitions of each evaluation"
+# The methods each scenario was evaluated with in the paper (Sec. 4.4: RAED-KLPENALTY
+# is omitted from the air-hockey task); any of paper.METHODS may be given in either.
+PAPER_METHODS = {'object_arrangement': ('ae', 'raed', 'raed-lin', 'raed-kl'),
+                 'air_hockey': ('ae', 'raed', 'raed-lin')}
 
 
 @dataclasses.dataclass(frozen=True)

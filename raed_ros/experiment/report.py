@@ -14,11 +14,13 @@ import re
 import numpy as np
 
 from raed_ros import paper
-from raed_ros.experiment import figures
+from raed_ros.experiment import figures, plan
 from raed_ros.experiment.progress import format_duration
 
-FULL_LEVELS = 5  # Fig. 3 / 6: p in {0, 0.25, 0.5, 0.75, 1}
-FULL_REPS = 5    # Sec. 4.3: 5 repetitions
+FULL_LEVELS = len(plan.DEFAULT_LEVELS)  # Fig. 3 / 6: p in {0, 0.25, 0.5, 0.75, 1}
+FULL_REPS = plan.DEFAULT_REPS           # Sec. 4.3: 5 repetitions
+# Issue 6: the CPU preset's full sweep must fit these on this 2-core machine.
+SWEEP_TARGET_S = {'object_arrangement': 2.5 * 3600, 'air_hockey': 3.0 * 3600}
 
 
 def _cell(values, scale=1.0, digits=3):
@@ -80,28 +82,44 @@ def cells_table(rows):
 
 def estimate_table(rows, jobs, iterations=None, overhead_s=0.0):
     """
-    Return the cost of the full sweep (5 levels x 5 reps) at the measured speed.
+    Return the cost of the full sweep (the paper's methods, 5 levels x 5 reps).
 
     Per method, the mean wall time per iteration times the iterations (the
     measured ones, or ``iterations``: a linear scaling, a lower bound since
     later iterations train on a larger collection), plus ``overhead_s`` per run
     (process start and finish), times 25 runs, divided by the ``jobs`` runs
     that share the machine (the measured wall times already include sharing).
+    A method of the paper's set that the sweep did not run is priced as RAED
+    (same networks, plus a penalty term), or as the mean of what was measured.
+    The last row compares the total with the issue's target for the scenario.
     """
+    scenario = rows[0]['scenario']
+    measured = figures.methods_in(rows)
+    full = list(plan.PAPER_METHODS[scenario])
+    full += [m for m in measured if m not in full]
+    per_iteration = {m: np.mean([r['wall_s'] / max(1, r['iterations'])
+                                 for r in rows if r['method'] == m]) for m in measured}
+    planned = iterations or int(np.median([r['iterations'] for r in rows]))
     lines = ['| method | measured runs | wall per run | iterations | '
              f'full sweep ({FULL_LEVELS} levels x {FULL_REPS} reps, {jobs} jobs) |',
              '| --- | --- | --- | --- | --- |']
     total = 0.0
-    for method in figures.methods_in(rows):
-        chosen = [r for r in rows if r['method'] == method]
-        per_iteration = np.mean([r['wall_s'] / max(1, r['iterations']) for r in chosen])
-        planned = iterations or int(np.median([r['iterations'] for r in chosen]))
-        per_run = per_iteration * planned + overhead_s
+    for method in full:
+        count = sum(r['method'] == method for r in rows)
+        if method in per_iteration:
+            rate, note = per_iteration[method], str(count)
+        elif 'raed' in per_iteration and method.startswith('raed'):
+            rate, note = per_iteration['raed'], '0 (priced as RAED)'
+        else:
+            rate, note = float(np.mean(list(per_iteration.values()))), '0 (priced as the mean)'
+        per_run = rate * planned + overhead_s
         sweep = per_run * FULL_LEVELS * FULL_REPS / jobs
         total += sweep
-        lines.append(f'| {figures.LABELS[method]} | {len(chosen)} | '
-                     f'{format_duration(per_run)} | {planned} | {format_duration(sweep)} |')
-    lines.append(f'| all | | | | {format_duration(total)} |')
+        lines.append(f'| {figures.LABELS[method]} | {note} | {format_duration(per_run)} | '
+                     f'{planned} | {format_duration(sweep)} |')
+    target = SWEEP_TARGET_S[scenario]
+    lines.append(f'| all ({len(full)} methods) | | | | {format_duration(total)} '
+                 f'({100 * total / target:.0f}% of the {format_duration(target)} target) |')
     return '\n'.join(lines)
 
 

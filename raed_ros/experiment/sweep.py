@@ -25,10 +25,6 @@ from raed_ros import run_config as run_config_io
 from raed_ros.experiment import figures, plan, report, runs, scheduler, summary
 
 _PACKAGE_ROOT = pathlib.Path(__file__).resolve().parents[1]
-# The methods each scenario was evaluated with in the paper (Sec. 4.4: RAED-KLPENALTY
-# is omitted from the air-hockey task); any of paper.METHODS may be given in either.
-PAPER_METHODS = {'object_arrangement': ('ae', 'raed', 'raed-lin', 'raed-kl'),
-                 'air_hockey': ('ae', 'raed', 'raed-lin')}
 
 
 def add_arguments(parser):
@@ -95,7 +91,7 @@ def build_tasks(args):
     """Return (jobs, tasks to run, skipped runs, their iterations, threads per run)."""
     if not args.scenario or not args.out:
         raise ValueError('--scenario and --out are required (or --report OUT)')
-    methods = plan.parse_methods(args.methods or ','.join(PAPER_METHODS[args.scenario]))
+    methods = plan.parse_methods(args.methods or ','.join(plan.PAPER_METHODS[args.scenario]))
     levels = plan.parse_levels(args.stochasticity)
     jobs = plan.make_plan(args.scenario, methods, levels, args.reps, args.base_seed)
     if args.jobs < 1:
