@@ -74,3 +74,20 @@ def test_cli_rejects_bad_input_with_a_clear_error(tmp_path, capsys, argv, messag
     assert sweep.main(args) == 2
     assert message in capsys.readouterr().err
     assert not (tmp_path / 'sweep' / 'runs').exists()
+
+
+def test_graph_runs_get_their_own_namespace_and_log_dir(tmp_path):
+    config = tmp_path / 'tiny.yaml'
+    config.write_text('/**:\n  ros__parameters:\n    aurora:\n      iterations: 3\n')
+    args = _parse(['--scenario', 'air_hockey', '--config', str(config), '--methods',
+                   'ae,raed-lin', '--stochasticity', '0.5', '--reps', '1', '--out',
+                   str(tmp_path / 'out'), '--via', 'graph', '--jobs', '1'])
+    jobs, tasks, skipped, _, threads = sweep.build_tasks(args)
+    assert skipped == 0 and [t.name for t in tasks] == [j.name for j in jobs]
+    command = tasks[1].command
+    assert command[command.index('--namespace') + 1] == '/sweep_raed_lin_p0_500_rep0'
+    assert command[1:4] == ['-m', 'raed_ros.cli', 'cell']
+    assert tasks[1].env['ROS_LOG_DIR'].endswith('raed-lin_p0.500_rep0')
+    assert tasks[1].env['OMP_NUM_THREADS'] == str(threads)
+    written = (tmp_path / 'out' / 'configs' / 'raed-lin_p0.500_rep0.yaml').read_text()
+    assert 'method: raed-lin' in written and f'seed: {jobs[1].seed}' in written
