@@ -9,7 +9,8 @@ overhead = graph_s / inprocess_s - 1. graph_s is end to end, from starting
 the processes (imports, discovery included) to aurora_node's exit. The run
 lines also give the simulation seconds summed from metrics.csv, which isolate
 the per-episode messaging cost from start-up. Both runs must end with the
-same collection; the benchmark says whether they did.
+same collection; the benchmark says whether they did. ``--repeats N`` runs N
+pairs in alternating order and summarises each side's fastest run.
 """
 
 import csv
@@ -44,11 +45,14 @@ def add_arguments(parser):
     parser.add_argument('--out', help='keep both run directories here (default: a temp dir)')
     parser.add_argument('--timeout', type=float, default=3600.0,
                         help='give up on the graph run after this many seconds')
+    parser.add_argument('--repeats', type=int, default=1,
+                        help='pairs of runs, in alternating order; the summary takes each '
+                        "side's fastest (others' load on a shared machine only slows runs)")
 
 
 def _sim_seconds(out_dir):
     with open(pathlib.Path(out_dir) / 'metrics.csv', newline='') as stream:
-        return sum(float(row['sim_s']) for row in csv.DictReader(stream))
+        return [float(row['sim_s']) for row in csv.DictReader(stream)]
 
 
 def _same_collection(first, second):
@@ -74,7 +78,11 @@ def run_inprocess_timed(config_path, out_dir, timeout_s):
 
 def _run_line(name, seconds, out_dir):
     summary = json.loads((pathlib.Path(out_dir) / 'summary.json').read_text())
-    return {'run': name, 'seconds': seconds, 'sim_s': _sim_seconds(out_dir),
+    sim = _sim_seconds(out_dir)
+    # sim_s: seconds from sending a batch to having all its results, summed;
+    # the median over iterations 2.. is the steady state, free of start-up.
+    return {'run': name, 'seconds': seconds, 'sim_s': sum(sim),
+            'sim_s_median': float(np.median(sim[1:] or sim)),
             'run_wall_s': summary['wall_s'], 'startup_s': seconds - summary['wall_s'],
             'iterations': summary['iterations'], 'collection_size': summary['collection_size']}
 
@@ -98,30 +106,38 @@ def run_graph_timed(config_path, out_dir, timeout_s):
 
 
 def main(args):
-    """Run both, print the JSON lines; return 0 (1 when the graph run fails)."""
+    """Run both, print the JSON lines; return 0 (1 when a run fails)."""
     overrides = dict(DEFAULTS) if not args.config else {}
     overrides.update(cell.parse_overrides(args.set))
     resolved = run_config.load(args.config, overrides)
+    times = {'inprocess': [], 'graph': []}
     with tempfile.TemporaryDirectory(prefix='raed_bench_graph_') as scratch:
         root = pathlib.Path(args.out or scratch)
-        for name in ('inprocess', 'graph'):
-            if (root / name).exists():
-                raise SystemExit(f'{root / name} exists; choose an empty --out')
         root.mkdir(parents=True, exist_ok=True)
         config_path = root / 'bench_config.yaml'
         config_path.write_text(config_document(resolved))
         print(json.dumps({'config': resolved.to_parameters()}), flush=True)
-        try:
-            inprocess = run_inprocess_timed(config_path, root / 'inprocess', args.timeout)
-            print(json.dumps(inprocess), flush=True)
-            graph = run_graph_timed(config_path, root / 'graph', args.timeout)
-        except (RuntimeError, subprocess.TimeoutExpired) as error:
-            print(json.dumps({'error': str(error)}), flush=True)
-            return 1
-        graph['same_collection'] = _same_collection(root / 'inprocess', root / 'graph')
-        print(json.dumps(graph), flush=True)
-    summary = {'inprocess_s': round(inprocess['seconds'], 3),
-               'graph_s': round(graph['seconds'], 3),
-               'overhead': round(graph['seconds'] / inprocess['seconds'] - 1.0, 4)}
+        for repeat in range(args.repeats):
+            order = ('inprocess', 'graph') if repeat % 2 == 0 else ('graph', 'inprocess')
+            for name in order:
+                out = root / f'{name}_{repeat}'
+                if out.exists():
+                    raise SystemExit(f'{out} exists; choose an empty --out')
+                try:
+                    if name == 'inprocess':
+                        line = run_inprocess_timed(config_path, out, args.timeout)
+                    else:
+                        line = run_graph_timed(config_path, out, args.timeout)
+                except (RuntimeError, subprocess.TimeoutExpired) as error:
+                    print(json.dumps({'error': str(error)}), flush=True)
+                    return 1
+                line['repeat'] = repeat
+                times[name].append(line['seconds'])
+                print(json.dumps(line), flush=True)
+            same = _same_collection(root / f'inprocess_{repeat}', root / f'graph_{repeat}')
+            print(json.dumps({'repeat': repeat, 'same_collection': same}), flush=True)
+    inprocess_s, graph_s = min(times['inprocess']), min(times['graph'])
+    summary = {'inprocess_s': round(inprocess_s, 3), 'graph_s': round(graph_s, 3),
+               'overhead': round(graph_s / inprocess_s - 1.0, 4)}
     print(json.dumps({'summary': summary}), flush=True)
     return 0
