@@ -34,6 +34,10 @@ def add_arguments(parser):
                         help='observations per epoch (default: %(default)s, Table 1)')
     parser.add_argument('--epochs', type=int, default=1,
                         help='timed epochs per measurement; the mean is reported')
+    parser.add_argument('--repeats', type=int, default=1,
+                        help='rounds of (baseline, fast RAED, fast AE), interleaved so that '
+                             'a change of machine load hits all three; the fastest round '
+                             'of each is reported')
     parser.add_argument('--threads', type=int, default=2, help='torch CPU threads')
     parser.add_argument('--device', default='auto', help="'auto', 'cpu' or 'cuda'")
     parser.add_argument('--seed', type=int, default=0)
@@ -67,16 +71,20 @@ def measure(method, scenario, fast_path, data, args):
 
 def main(args):
     """Run the measurements and print JSON lines; return 0."""
-    if args.samples < 2 or args.epochs < 1 or args.threads < 1:
-        print('samples >= 2, epochs >= 1 and threads >= 1 are required', file=sys.stderr)
+    if args.samples < 2 or args.epochs < 1 or args.threads < 1 or args.repeats < 1:
+        print('samples >= 2, epochs, threads and repeats >= 1 are required', file=sys.stderr)
         return 2
     torch.set_num_threads(args.threads)
     data = synthetic_data(args.scenario, args.samples, args.seed)
     records = {}
-    for method, fast_path in (('raed', False), ('raed', True), ('ae', True)):
-        record = measure(method, args.scenario, fast_path, data, args)
-        records[(method, fast_path)] = record
-        print(json.dumps(record), flush=True)
+    for round_index in range(args.repeats):
+        for method, fast_path in (('raed', False), ('raed', True), ('ae', True)):
+            record = dict(measure(method, args.scenario, fast_path, data, args),
+                          round=round_index)
+            print(json.dumps(record), flush=True)
+            best = records.get((method, fast_path))
+            if best is None or record['epoch_s'] < best['epoch_s']:
+                records[(method, fast_path)] = record
     baseline, fast = records[('raed', False)], records[('raed', True)]
     first_base, first_fast = baseline['train_losses'][0], fast['train_losses'][0]
     print(json.dumps({'fast_path_loss_rel_diff': abs(first_fast - first_base) / first_base,
