@@ -1,9 +1,9 @@
 """
 ``raed run`` end to end on the real cell and models, with a small budget.
 
-The resume tests kill a run mid-way (SIGKILL: no chance to checkpoint; SIGTERM:
-it checkpoints) and check that resuming ends with exactly the collection of an
-uninterrupted run with the same seed.
+The resume test kills a run mid-way (SIGKILL: no chance to checkpoint), resumes
+it, stops the resumed run (SIGTERM: it checkpoints) and resumes again, then
+checks that it ends with exactly the collection of an uninterrupted run.
 """
 
 import csv
@@ -19,10 +19,11 @@ import numpy as np
 import pytest
 
 RAED = [sys.executable, '-m', 'raed_ros.cli', 'run']
-# A budget of seconds: 12 iterations of 32 episodes, training at 4, 8, 12 on a
+# A budget of seconds: 14 iterations of 32 episodes, training at 4, 8, 12 on a
 # capped sample with 2 epochs, metrics every 2 and checkpoints every 3 iterations.
+ITERATIONS = 14
 SMALL = ['--scenario', 'air_hockey', '--method', 'ae', '--stochasticity', '0.5',
-         '--seed', '3', '--iterations', '12', '--quiet',
+         '--seed', '3', '--iterations', str(ITERATIONS), '--quiet',
          '--set', 'aurora.batch_size=32', '--set', 'aurora.target_size=60',
          '--set', 'aurora.l_alpha=0.0006', '--set', 'aurora.first_training_iteration=4',
          '--set', 'aurora.training_frequency=4', '--set', 'aurora.checkpoint_every=3',
@@ -69,7 +70,7 @@ def test_run_directory_holds_every_file(reference):
                  'summary.json', 'figures/bd_space.png', 'figures/puck_trajectories.png'):
         assert (reference / name).is_file(), name
     summary = json.loads((reference / 'summary.json').read_text())
-    assert summary['iterations'] == 12 and summary['method'] == 'ae'
+    assert summary['iterations'] == ITERATIONS and summary['method'] == 'ae'
     collection = _collection(reference)
     assert summary['collection_size'] == len(collection['controllers']) > 0
     for key in ('diversity', 'no_move', 'diversity_as_happened', 'no_move_as_happened'):
@@ -79,7 +80,7 @@ def test_run_directory_holds_every_file(reference):
     assert np.array_equal(collection['clean_trajectories'][calm], collection['trajectories'][calm])
     assert calm.sum() < len(calm)  # p = 0.5: some members were distracted
     rows = _rows(reference)
-    assert [int(r['iteration']) for r in rows] == list(range(1, 13))
+    assert [int(r['iteration']) for r in rows] == list(range(1, ITERATIONS + 1))
     assert [int(r['iteration']) for r in rows if r['trained'] == '1'] == [4, 8, 12]
     assert all(r['diversity'] for r in rows[1::2]) and not rows[0]['diversity']
     # The config file reruns the same run.
@@ -111,22 +112,33 @@ def _assert_same_collection(out, reference):
         assert np.array_equal(mine[name], theirs[name], equal_nan=True), name
 
 
-@pytest.mark.parametrize('stop', [signal.SIGKILL, signal.SIGTERM])
-def test_interrupted_run_resumes_to_the_same_collection(tmp_path, reference, stop):
-    process = _start(tmp_path)
+def _resume(out):
+    return subprocess.Popen(RAED + ['--resume', str(out), '--quiet'], env=_env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _stop_after(process, out, rows, stop):
     try:
-        _wait_for_rows(process, tmp_path, 7)  # past the checkpoint of iteration 6
+        _wait_for_rows(process, out, rows)
         process.send_signal(stop)
         process.wait(timeout=DEADLINE_S)
     finally:
         if process.poll() is None:
             process.kill()
-    if stop == signal.SIGTERM:
-        assert process.returncode == 128 + signal.SIGTERM
+            process.wait()
+    return process.returncode
+
+
+def test_killed_then_stopped_run_resumes_to_the_same_collection(tmp_path, reference):
+    # SIGKILL after the checkpoint of iteration 3: no chance to write anything.
+    assert _stop_after(_start(tmp_path), tmp_path, 5, signal.SIGKILL) == -signal.SIGKILL
+    assert not (tmp_path / 'summary.json').exists()
+    # Resumed, then SIGTERM: it checkpoints where it is and says how to go on.
+    assert _stop_after(_resume(tmp_path), tmp_path, 9, signal.SIGTERM) == 128 + signal.SIGTERM
     assert not (tmp_path / 'summary.json').exists()
     result = subprocess.run(RAED + ['--resume', str(tmp_path), '--quiet'], env=_env(),
                             capture_output=True, text=True, timeout=DEADLINE_S)
     assert result.returncode == 0, result.stderr
     _assert_same_collection(tmp_path, reference)
     rows = _rows(tmp_path)
-    assert [int(r['iteration']) for r in rows] == list(range(1, 13))
+    assert [int(r['iteration']) for r in rows] == list(range(1, ITERATIONS + 1))

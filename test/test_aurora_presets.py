@@ -1,0 +1,45 @@
+"""The config presets: paper_* are Table 1 exactly, cpu_* load and reduce it."""
+
+import pathlib
+
+import pytest
+
+from raed_ros import paper, run_config
+
+CONFIG = pathlib.Path(__file__).resolve().parents[1] / 'config'
+
+
+@pytest.mark.parametrize('scenario, iterations', [
+    ('object_arrangement', paper.ITERATIONS_OBJECT_ARRANGEMENT),
+    ('air_hockey', paper.ITERATIONS_AIR_HOCKEY)])
+def test_paper_presets_are_table_1(scenario, iterations):
+    config = run_config.load(CONFIG / f'paper_{scenario}.yaml')
+    aurora = config.aurora
+    assert config.scenario == scenario
+    assert aurora.resolved_iterations(scenario) == iterations
+    assert aurora.target_size == paper.COLLECTION_TARGET_SIZE
+    assert aurora.batch_size == paper.BATCH_SIZE_CONTROLLERS
+    assert (aurora.first_training_iteration, aurora.training_frequency) == (
+        paper.FIRST_TRAINING_ITERATION, paper.TRAINING_FREQUENCY)
+    assert (aurora.mutation_rate, aurora.crossover_rate) == (paper.MUTATION_RATE,
+                                                             paper.CROSSOVER_RATE)
+    assert (aurora.eta_mutation, aurora.eta_crossover) == (paper.ETA_MUTATION,
+                                                           paper.ETA_CROSSOVER)
+    # Table 4 training: no caps.
+    assert config.training.max_epochs == paper.MAX_EPOCHS
+    assert config.training.max_train_samples is None
+
+
+@pytest.mark.parametrize('scenario', ['object_arrangement', 'air_hockey'])
+def test_cpu_presets_reduce_the_budget_but_keep_the_operators(scenario):
+    config = run_config.load(CONFIG / f'cpu_{scenario}.yaml', {'method': 'ae'})
+    aurora = config.aurora
+    assert config.scenario == scenario and config.method == 'ae'
+    assert aurora.resolved_iterations(scenario) < 1000
+    assert aurora.target_size < paper.COLLECTION_TARGET_SIZE
+    # The size control is as fast relative to the target as the paper's.
+    assert aurora.l_alpha * aurora.target_size == pytest.approx(
+        5e-6 * paper.COLLECTION_TARGET_SIZE)
+    assert aurora.batch_size == paper.BATCH_SIZE_CONTROLLERS
+    assert aurora.first_training_iteration == paper.FIRST_TRAINING_ITERATION
+    assert config.training.max_train_samples is not None
