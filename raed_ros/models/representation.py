@@ -311,7 +311,10 @@ class Representation:
         if not isinstance(state, dict) or state.get('format') != FORMAT:
             raise ValueError(f'{path}: not a raed_ros representation file')
         values = dict(state['config'])
-        values['adam_betas'] = tuple(values['adam_betas'])
+        known = {field.name for field in dataclasses.fields(TrainingConfig)}
+        if set(values) - known:
+            raise ValueError(f'{path}: unknown training settings {sorted(set(values) - known)} '
+                             '(written by another version of raed_ros)')
         if device is not None:
             values['device'] = device
         rep = cls(state['method'], state['scenario'], TrainingConfig(**values), state['seed'],
