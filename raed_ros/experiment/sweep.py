@@ -221,7 +221,10 @@ def _settings(out, row):
     path = out / 'configs' / f'{row["run"]}.yaml'
     if not path.is_file():
         return None
-    used = run_config_io.load(path)
+    try:
+        used = run_config_io.load(path)
+    except ValueError:  # written by an older version of the config classes
+        return None
     defaults = run_config_io.load(None, {'scenario': used.scenario})
     flat = []
     for config in (used, defaults):
