@@ -102,3 +102,19 @@ def test_penalties_shrink_the_latent_spread():
         spread[method] = float(np.square(bds).sum(1).mean())
     assert spread['raed-lin'] < 0.5 * spread['raed'], spread
     assert spread['raed-kl'] < 0.5 * spread['raed'], spread
+
+
+def test_output_bias_init_starts_sparse_images_at_their_mean():
+    rng = np.random.default_rng(4)
+    sparse = (rng.random((48, 40, 40)) > 0.97).astype(np.float32)
+    first = {}
+    for init in (False, True):
+        rep = make_representation('ae', 'object_arrangement', dataclasses.replace(
+            CPU, max_epochs=1, init_output_bias=init), seed=0, architecture=SMALL)
+        first[init] = rep.fit(None, sparse).train_losses[0]
+        if init:
+            mean = sparse.mean()
+            bias = rep.decoder.layers[-1].bias.detach().item()
+            assert abs(1 / (1 + np.exp(-bias)) - mean) < 0.01
+    mean_image_loss = np.square(sparse - sparse.mean()).sum((1, 2)).mean()
+    assert first[True] < 1.5 * mean_image_loss < first[False]

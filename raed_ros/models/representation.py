@@ -158,10 +158,13 @@ class Representation:
     def _fit(self, controllers, observations):
         started = time.perf_counter()
         config = self.config
+        fresh = not self.fits or not config.warm_start
         if self.fits and not config.warm_start:
             self._build(training.seed_from(self._rng))
         train_idx, val_idx = training.split_indices(
             len(observations), config.validation_fraction, config.max_train_samples, self._rng)
+        if fresh and config.init_output_bias:
+            self._init_output_bias(observations[train_idx])
         images = self._images(observations)
         inputs = (torch.as_tensor(controllers, device=self.device) if self.uses_controllers
                   else images)
@@ -187,6 +190,12 @@ class Representation:
             val_losses=tuple(val_losses), device=str(self.device),
             dtype='float32' if dtype is None else str(dtype).replace('torch.', ''),
             epoch_seconds=tuple(epoch_seconds))
+
+    @torch.no_grad()
+    def _init_output_bias(self, observations):
+        """Start the decoder at the mean pixel (see ``TrainingConfig.init_output_bias``)."""
+        mean = float(np.clip(observations.mean(dtype=np.float64), 1e-3, 1.0 - 1e-3))
+        self.decoder.layers[-1].bias.fill_(float(np.log(mean / (1.0 - mean))))
 
     def _train_epoch(self, inputs, images, order, dtype):
         self.encoder.train()

@@ -44,6 +44,14 @@ class TrainingConfig:
     # start of training" only discriminates when training does not start from scratch.
     warm_start: bool = True
     max_train_samples: Optional[int] = None   # cap on samples per fit (random subset); None = all
+    # Beyond the paper (off = PyTorch's default init, as the paper's PyTorch code would
+    # have): before the first fit of a fresh network, set the output layer's bias to the
+    # logit of the mean training pixel. With the default init every pixel starts at
+    # sigmoid(~0) = 0.5 on images that are mostly 0, and at lr 1e-4 the first hundreds of
+    # Adam steps only darken the background (measured on 640 object-arrangement
+    # observations, Table 2 AE, 80 steps: loss 357 -> 330 without, 21.0 flat with it; the
+    # mean image scores 17). Worth turning on when the epoch budget is cut.
+    init_output_bias: bool = False
     device: str = 'auto'                      # 'auto' = CUDA when available, else CPU
     # Fast path: channels-last memory layout for the convolutions and, where the hardware
     # computes bfloat16 natively (CUDA; CPUs with AMX or AVX512-BF16), bfloat16 autocast.
