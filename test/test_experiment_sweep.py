@@ -72,6 +72,9 @@ def test_summary_has_one_row_per_run_with_the_planned_seed(sweep):
         assert 0.0 <= row['no_move'] <= 1.0
         assert row['no_move_both'] is None  # arrangement only
         assert row['wall_s'] > 0
+        # a few epochs of Table 4's learning rate: no better than the mean observation
+        assert math.isfinite(row['relative_prediction_error'])
+        assert row['relative_prediction_error'] > 0.5
     report = (out / 'report.md').read_text()
     assert '| diversity | AE | 1 |' in report and '| 0.78 |' in report
 

@@ -61,7 +61,7 @@ def cells_table(rows):
     header = ['method', 'p', 'runs', 'diversity', 'no-move %']
     header += ['not-both %'] if both else []
     header += ['diversity as happened', 'no-move % as happened', 'collection size',
-               'iterations', 'wall per run']
+               'prediction error / mean image', 'iterations', 'wall per run']
     lines = ['| ' + ' | '.join(header) + ' |', '|' + ' --- |' * len(header)]
     for method in figures.methods_in(rows):
         for level in sorted({r['level'] for r in rows if r['method'] == method}):
@@ -74,6 +74,7 @@ def cells_table(rows):
             cells += [_cell([r['diversity_as_happened'] for r in chosen]),
                       _cell([r['no_move_as_happened'] for r in chosen], 100.0, 2),
                       _cell([r['collection_size'] for r in chosen], digits=0),
+                      _cell([r.get('relative_prediction_error') for r in chosen], digits=2),
                       _cell([r['iterations'] for r in chosen], digits=0),
                       format_duration(np.median([r['wall_s'] for r in chosen]))]
             lines.append('| ' + ' | '.join(cells) + ' |')

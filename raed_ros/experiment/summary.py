@@ -10,14 +10,14 @@ import csv
 import pathlib
 import re
 
-from raed_ros.experiment import runs
+from raed_ros.experiment import diagnostics, runs
 
 # The metrics of Section 4.3 as the runner names them (docs/DESIGN.md, "Runs"): measured
 # on the distraction-free re-evaluation of the collection, and as the episodes happened.
 METRICS = ('diversity', 'no_move', 'no_move_both')
 METRIC_COLUMNS = METRICS + tuple(m + '_as_happened' for m in METRICS)
 COLUMNS = (('scenario', 'method', 'level', 'rep', 'seed') + METRIC_COLUMNS
-           + ('collection_size', 'iterations', 'wall_s', 'run'))
+           + ('collection_size', 'iterations', 'wall_s', 'relative_prediction_error', 'run'))
 _RUN_NAME = re.compile(r'^(?P<method>[a-z-]+)_p(?P<level>\d\.\d{3})_rep(?P<rep>\d+)$')
 
 
@@ -28,7 +28,7 @@ def runs_dir(out_dir):
 
 def _metric(summary, key):
     value = summary.get(key, (summary.get('metrics') or {}).get(key))
-    return '' if value is None else float(value)
+    return None if value is None else float(value)
 
 
 def row_from_summary(name, summary):
@@ -44,18 +44,27 @@ def row_from_summary(name, summary):
     row.update({key: _metric(summary, key) for key in METRIC_COLUMNS})
     row.update(collection_size=int(summary['collection_size']),
                iterations=int(summary['iterations']), wall_s=float(summary['wall_s']),
-               run=name)
+               relative_prediction_error=None, run=name)
     return row
 
 
 def collect_rows(out_dir):
-    """Return the rows of every finished run under ``out_dir/runs``, sorted."""
+    """
+    Return the rows of every finished run under ``out_dir/runs``, sorted.
+
+    Runs that kept their model and collection also get the representation's
+    relative prediction error (:mod:`raed_ros.experiment.diagnostics`).
+    """
     rows = []
     folder = runs_dir(out_dir)
     for run_dir in sorted(folder.iterdir()) if folder.is_dir() else ():
         summary = runs.read_summary(run_dir)
         if summary is not None and _RUN_NAME.match(run_dir.name):
-            rows.append(row_from_summary(run_dir.name, summary))
+            row = row_from_summary(run_dir.name, summary)
+            if (run_dir / 'model.pt').is_file() and (run_dir / 'collection.npz').is_file():
+                row['relative_prediction_error'] = diagnostics.cached_relative_error(
+                    out_dir, run_dir.name, folder)
+            rows.append(row)
     rows.sort(key=lambda r: (r['scenario'], r['method'], r['level'], r['rep']))
     return rows
 
@@ -74,7 +83,7 @@ def write_csv(rows, path):
 
 def read_csv(path):
     """Read summary.csv back, numbers as numbers, blanks as None."""
-    numeric = set(METRIC_COLUMNS) | {'level', 'wall_s'}
+    numeric = set(METRIC_COLUMNS) | {'level', 'wall_s', 'relative_prediction_error'}
     integers = {'rep', 'seed', 'collection_size', 'iterations'}
     rows = []
     with open(path, newline='') as handle:
