@@ -120,7 +120,7 @@ def main(args=None):
     recorder = runner.RunRecorder(node.params['out_dir'], node.run,
                                   clean_evaluator=node.client.clean_evaluate)
     try:
-        search = runner._start_or_resume(node.run, recorder, node.params['resume'])
+        search = runner.start_or_resume(node.run, recorder, node.params['resume'])
         if search.done and recorder.path('summary').is_file():
             logger.info(f'{recorder.out_dir} holds a finished run; nothing to do')
             return 0

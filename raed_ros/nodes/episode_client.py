@@ -130,6 +130,7 @@ class EpisodeClient:
         for attempt in range(self.params['max_resends'] + 1):
             for episode_id, controller in todo:
                 publisher.publish(convert.controller_to_joint_state(controller, episode_id))
+            self.node.get_logger().debug(f'sent {len(todo)} targets')
             if runtime.spin_until(self.executor, self._complete, stop,
                                   self.params['result_timeout_s'], self.subscriptions) or stop:
                 break
@@ -139,6 +140,7 @@ class EpisodeClient:
                 f'{self.params["result_timeout_s"]} s (attempt {attempt + 1})'
                 + ('; sending them again' if attempt < self.params['max_resends'] else ''))
         done = [e for e in episode_ids if self._has_result(e)]
+        self.node.get_logger().debug(f'{len(done)} results in')
         result = (done, [self.observations[e] for e in done],
                   [dataclasses.replace(self.ground_truths[e], distraction=self.distractions[e])
                    for e in done])

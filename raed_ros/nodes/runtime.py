@@ -14,6 +14,7 @@ import time
 
 from raed_ros import config as config_io
 from raed_ros import run_config
+from raed_ros.nodes import middleware
 from rcl_interfaces.msg import ParameterDescriptor
 import rclpy
 from rclpy.executors import SingleThreadedExecutor
@@ -59,6 +60,7 @@ class StopFlag:
 
 def start(args):
     """Initialise rclpy with our signal handling; return ``(StopFlag, executor)``."""
+    middleware.use_batch_profile()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     return StopFlag().install(), SingleThreadedExecutor()
 
@@ -140,6 +142,7 @@ class NodeRunConfig:
     stochasticity: float = 0.0
     seed: int = 0
     cell: object = None
+    aurora: object = None
 
 
 def declare_node_parameters(node, defaults):

@@ -24,9 +24,9 @@ NODE_PARAMETERS = {
     'table_frame': 'table',            # frame_id of the ground truth (table coordinates)
     'observation_encoding': '32FC1',   # or mono8 (8-bit, lossy)
     'workers': 0,                      # Simulator worker processes; 0 = one per core
-    # A batch is flushed when no new target came for this long (an AURORA batch
-    # arrives as one burst, ~ms) or when it holds max_batch episodes.
-    'batch_idle_s': 0.02,
+    # A batch runs when aurora.batch_size episodes are ready, or when no target or
+    # verdict came for this long (smaller batches), or when it holds max_batch.
+    'batch_idle_s': 0.2,
     'max_batch': 1024,
     # How long to look for a distraction node at start-up before running
     # distraction-free, and how long an episode waits for its verdict.
@@ -44,7 +44,7 @@ class SimulatorNode(Node):
         """Declare parameters, start the Simulator and settle the distraction source."""
         super().__init__('simulator_node')
         from raed_ros.cell import Distraction, scenario_spec, Simulator
-        self.run = runtime.declare_run_parameters(self, sections=('cell',))
+        self.run = runtime.declare_run_parameters(self, sections=('cell', 'aurora'))
         self.params = runtime.declare_node_parameters(self, NODE_PARAMETERS)
         runtime.warn_undeclared(self)
         if self.params['observation_encoding'] not in convert.OBSERVATION_ENCODINGS:
@@ -93,6 +93,8 @@ class SimulatorNode(Node):
             self.get_logger().warning(f'dropped controller target: {error}')
             return
         self.last_arrival = time.monotonic()
+        if not self.pending:
+            self.get_logger().debug('first target of a batch')
         self.pending[episode_id] = (controller, self.last_arrival)
 
     def on_clean_command(self, msg):
@@ -115,10 +117,18 @@ class SimulatorNode(Node):
             self.last_arrival = time.monotonic()
 
     def ready_batch(self):
-        """Return the episode ids that can run now (their verdict is known or not needed)."""
+        """
+        Return the episode ids to run now (their verdict is known or not needed).
+
+        A batch runs as soon as an AURORA batch (``aurora.batch_size``
+        episodes) is ready, or once targets and verdicts stop arriving for
+        ``batch_idle_s`` (a smaller batch: the last one, re-evaluations), or
+        at ``max_batch``.
+        """
         now = time.monotonic()
-        if now - self.last_arrival < self.params['batch_idle_s'] \
-                and len(self.pending) < self.params['max_batch']:
+        quiet = now - self.last_arrival >= self.params['batch_idle_s']
+        full = min(self.run.aurora.batch_size, self.params['max_batch'])
+        if not quiet and len(self.pending) < full:
             return []
         with_distractions = self.distraction_sub.get_publisher_count() > 0
         if not with_distractions and not self.free_logged:
@@ -134,12 +144,15 @@ class SimulatorNode(Node):
                                           'running it distraction-free')
                 self.verdicts[episode_id] = None
                 ready.append(episode_id)
+        if not quiet and len(ready) < full:
+            return []
         return ready[:self.params['max_batch']]
 
     def run_batch(self, episode_ids):
         """Evaluate the episodes and publish their observations and ground truth."""
         controllers = np.array([self.pending[e][0] for e in episode_ids])
         distractions = [self.verdicts.get(e) for e in episode_ids]
+        self.get_logger().debug(f'running {len(episode_ids)} episodes')
         tick = time.perf_counter()
         episodes = self.simulator.evaluate(controllers, distractions)
         sim_s = time.perf_counter() - tick
