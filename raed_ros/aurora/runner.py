@@ -6,6 +6,15 @@ checkpoint (:func:`run_iteration`). Each episode's distraction comes from
 ``draw_distraction(scenario, p, seed, episode_id)``, so the ROS graph, which
 draws it in the distraction node with the same key, builds the same collection.
 
+Another driver (the ROS ``aurora_node``) does the same with its own
+``evaluate``::
+
+    recorder = RunRecorder(out_dir, run_config, clean_evaluator=None)
+    search = start_or_resume(run_config, recorder, resume)
+    while not search.done:
+        run_iteration(search, recorder, evaluate)   # evaluate(batch) -> (observations, truths)
+    summary = recorder.finish(search); recorder.close()
+
 Stopping: SIGINT / SIGTERM during simulation abandon the batch at once (it is
 part of the checkpointed state and is re-run on resume, with identical
 outcomes); during training or adding they take effect when that step ends.
@@ -25,7 +34,8 @@ from raed_ros.aurora.recorder import (CHECKPOINT_FORMAT, RunRecorder,
 from raed_ros.aurora.search import Aurora
 
 BUDGET_KEY = 'aurora.iterations'
-__all__ = ['RunRecorder', 'run_inprocess', 'run_iteration', 'evaluate_batch', 'Interrupted']
+__all__ = ['RunRecorder', 'run_inprocess', 'run_iteration', 'evaluate_batch', 'Interrupted',
+           'start_or_resume']
 
 
 class Interrupted(Exception):
@@ -101,7 +111,13 @@ def run_iteration(search, recorder, evaluate, stop=None):
     return report
 
 
-def _start_or_resume(run_config, recorder, resume):
+def start_or_resume(run_config, recorder, resume):
+    """
+    Return the search of a new run, or of the run checkpointed in the recorder's folder.
+
+    A new run writes config.yaml and an empty metrics.csv; a resumed one must have
+    the same parameters as its checkpoint except ``aurora.iterations``.
+    """
     path = recorder.path('checkpoint')
     if resume and path.is_file():
         state = checkpoint.load(path)
@@ -137,7 +153,7 @@ def run_inprocess(run_config, out_dir, resume=False, progress=True):
     """
     from raed_ros.cell import Simulator
     recorder = RunRecorder(out_dir, run_config, progress=progress)
-    search = _start_or_resume(run_config, recorder, resume)
+    search = start_or_resume(run_config, recorder, resume)
     if search.done and recorder.path('summary').is_file():
         import json
         return json.loads(recorder.path('summary').read_text())

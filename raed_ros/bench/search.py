@@ -7,8 +7,10 @@ Three figures (issue 4 targets in brackets):
   into a collection of 8000 members, excluding the episodes and the network's
   encoding (printed on their own line) (< 50 ms);
 * ``rebuild_8000_s``: re-adding all 8000 members after a training (< 2 s);
-* ``search_share``: the fraction of a (shortened) CPU-preset run's wall time
-  spent outside simulation and training (< 10 %).
+* ``search_share``: the fraction of a CPU-preset run's wall time spent outside
+  simulation (the batches and the clean re-runs of the metrics) and training
+  (fit and encoding), start-up and final files included (< 10 %). The run is
+  the preset at p = 1 by default, the case with the most clean re-runs.
 
 The collection is real: 8000 random controllers encoded by the untrained
 network of the scenario, the threshold initialised from their BDs as in a run.
@@ -32,8 +34,11 @@ def add_arguments(parser):
     parser.add_argument('--method', default='raed', choices=('ae', 'raed', 'raed-kl', 'raed-lin'))
     parser.add_argument('--size', type=int, default=8000, help='collection size (Table 1 target)')
     parser.add_argument('--repeats', type=int, default=5, help='timed repeats of each step')
-    parser.add_argument('--run-iterations', type=int, default=20,
-                        help='iterations of the CPU-preset run for search_share (0: skip)')
+    parser.add_argument('--run-iterations', type=int, default=None,
+                        help='iterations of the CPU-preset run for search_share '
+                             "(default: the preset's own; 0: skip)")
+    parser.add_argument('--stochasticity', type=float, default=1.0,
+                        help='p of that run (1: every member needs a clean re-run)')
 
 
 def _emit(record):
@@ -108,14 +113,17 @@ def time_rebuild(scenario, method, size, repeats):
     return statistics.median(times), int(kept.sum())
 
 
-def search_share(scenario, method, iterations):
-    """Run a shortened CPU-preset run; return its time split and the share outside sim/train."""
+def search_share(scenario, method, iterations, stochasticity):
+    """Run a CPU-preset run; return its time split and the share outside sim / train."""
     import csv
 
     from raed_ros import run_config
     from raed_ros.aurora.runner import run_inprocess
     preset = PRESETS / f'cpu_{scenario}.yaml'
-    config = run_config.load(preset, {'method': method, 'aurora.iterations': iterations})
+    overrides = {'method': method, 'stochasticity': stochasticity}
+    if iterations is not None:
+        overrides['aurora.iterations'] = iterations
+    config = run_config.load(preset, overrides)
     with tempfile.TemporaryDirectory() as folder:
         tick = time.perf_counter()
         summary = run_inprocess(config, folder, progress=False)
@@ -127,9 +135,13 @@ def search_share(scenario, method, iterations):
     outside = wall - sums['sim_s'] - sums['clean_sim_s'] - sums['train_s']
     # Start-up (simulator workers, model) and finish (npz, model, figures): outside too.
     unattributed = wall - sum(sums.values())
-    return {'preset': str(preset.name), 'iterations': iterations, 'wall_s': wall, **sums,
+    return {'preset': str(preset.name), 'iterations': len(rows),
+            'stochasticity': stochasticity, 'wall_s': wall, **sums,
             'startup_and_finish_s': unattributed,
-            'collection_size': summary['collection_size'], 'search_share': outside / wall}
+            'collection_size': summary['collection_size'],
+            # Within the iterations only (start-up and final files left out).
+            'loop_search_share': (sums['search_s'] + sums['record_s']) / wall,
+            'search_share': outside / wall}
 
 
 def main(args):
@@ -143,8 +155,8 @@ def main(args):
     rebuild_s, kept = time_rebuild(args.scenario, args.method, args.size, args.repeats)
     _emit({'step': 'rebuild', 'collection': args.size, 'seconds': rebuild_s, 'kept': kept})
     share = None
-    if args.run_iterations > 0:
-        run = search_share(args.scenario, args.method, args.run_iterations)
+    if args.run_iterations is None or args.run_iterations > 0:
+        run = search_share(args.scenario, args.method, args.run_iterations, args.stochasticity)
         _emit({'step': 'cpu_preset_run', **run})
         share = run['search_share']
     _emit({'summary': {'add_256_into_8000_s': add_s, 'rebuild_8000_s': rebuild_s,
