@@ -51,6 +51,10 @@ def _band_plot(axes, rows, key, scale=1.0):
         colour = COLOURS[method]
         axes.plot(levels, median * scale, marker='o', color=colour, label=LABELS[method])
         axes.fill_between(levels, q1 * scale, q3 * scale, color=colour, alpha=0.2, lw=0)
+        # Each run as a faint dot: with few repetitions the band alone hides how many.
+        runs = [(r['level'], r[key] * scale) for r in rows
+                if r['method'] == method and r[key] is not None]
+        axes.scatter(*zip(*runs), s=9, color=colour, alpha=0.45, lw=0)
     axes.set_xlabel('environment stochasticity')
     axes.set_xlim(-0.03, 1.03)
     axes.grid(alpha=0.3)
