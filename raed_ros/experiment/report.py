@@ -148,10 +148,10 @@ def settings_table(used, defaults):
 
 
 def markdown(rows, figure_links, command=None, session_wall_s=None, jobs=1, iterations=None,
-             overhead_s=0.0, settings=None, code=()):
-    """Return the full generated report of one scenario's sweep."""
+             overhead_s=0.0, settings=None, code=(), name=None):
+    """Return the full generated report of one scenario's sweep (``name``: its folder)."""
     scenario = rows[0]['scenario']
-    parts = [f'### {figures.TITLES[scenario]}: measured']
+    parts = [f'### {figures.TITLES[scenario]}: measured' + (f', sweep `{name}`' if name else '')]
     if command:
         parts.append(f'Command: `{command}`')
     if code:

@@ -60,13 +60,17 @@ def add_arguments(parser):
                         help='with --report: splice the report into PAGE (e.g. docs/RESULTS.md)')
     parser.add_argument('--figures-to', metavar='FOLDER',
                         help='with --report: copy the figures there and link them from PAGE')
+    parser.add_argument('--block', metavar='NAME',
+                        help='with --results: the generated block to replace '
+                        '(default: the scenario)')
 
 
 def main(args):
     """Run the sweep (or only its report); return 0 when every run succeeded."""
     try:
         if args.report:
-            return write_report(pathlib.Path(args.report), args.results, args.figures_to)
+            return write_report(pathlib.Path(args.report), args.results, args.figures_to,
+                                args.block)
         return run_sweep(args)
     except ValueError as error:
         print(f'raed experiment: error: {error}', file=sys.stderr)
@@ -234,7 +238,7 @@ def _settings(out, row):
     return report.settings_table(*flat)
 
 
-def write_report(out, results_page=None, figures_to=None):
+def write_report(out, results_page=None, figures_to=None, block=None):
     """Rebuild ``out``'s summary.csv, figures and report.md; optionally splice into a page."""
     rows = summary.collect_rows(out)
     summary.write_csv(rows, out / 'summary.csv')
@@ -258,7 +262,7 @@ def write_report(out, results_page=None, figures_to=None):
                                   if s.get('code') and s.get('runs_started')))
     links = [(p.stem, f'figures/{p.name}') for p in paths]
     text = report.markdown(rows, links, command, wall, jobs, overhead_s=overhead,
-                           settings=settings, code=versions)
+                           settings=settings, code=versions, name=out.name)
     (out / 'report.md').write_text(text)
     print(f'raed experiment: {len(rows)} runs -> {out / "summary.csv"}, {out / "report.md"}, '
           f'{len(paths)} figures in {out / "figures"}', file=sys.stderr)
@@ -272,8 +276,9 @@ def write_report(out, results_page=None, figures_to=None):
             base = os.path.relpath(folder, page.parent)
             links = [(p.stem, f'{base}/{p.name}') for p in paths]
             text = report.markdown(rows, links, command, wall, jobs, overhead_s=overhead,
-                                   settings=settings, code=versions)
+                                   settings=settings, code=versions,
+                                   name=out.name)
         old = page.read_text() if page.is_file() else ''
-        page.write_text(report.splice(old, rows[0]['scenario'], text))
+        page.write_text(report.splice(old, block or rows[0]['scenario'], text))
         print(f'raed experiment: report spliced into {page}', file=sys.stderr)
     return 0
