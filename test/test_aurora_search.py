@@ -26,8 +26,11 @@ class PrincipalComponents:
         """Recompute the two leading principal axes of ``observations``."""
         flat = observations.reshape(len(observations), -1).astype(np.float64)
         self.centre = flat.mean(axis=0)
-        _, _, axes = np.linalg.svd(flat - self.centre, full_matrices=False)
-        self.axes = axes[:2].T
+        centred = flat - self.centre
+        # Principal axes from the small (N x N) Gram matrix: cheaper than an SVD.
+        values, vectors = np.linalg.eigh(centred @ centred.T)
+        top = vectors[:, ::-1][:, :2] / np.sqrt(np.maximum(values[::-1][:2], 1e-12))
+        self.axes = centred.T @ top
         self.fitted_sizes.append(len(flat))
         return {'samples': len(flat)}
 
