@@ -66,7 +66,7 @@ class RunRecorder:
         self.scenario = run_config.scenario
         self.config = run_config.aurora
         self.progress = progress
-        self._clean_evaluator = clean_evaluator
+        self.clean_evaluator = clean_evaluator
         self._own_simulator = None
         self._clean_cache = {}
         self.elapsed_before = 0.0
@@ -143,12 +143,12 @@ class RunRecorder:
         return arrays
 
     def _evaluate_clean(self, controllers):
-        if self._clean_evaluator is None:
+        if self.clean_evaluator is None:
             from raed_ros.cell import Simulator
             self._own_simulator = Simulator(self.scenario, config=self.run_config.cell)
             self._own_simulator.__enter__()
-            self._clean_evaluator = simulator_clean_evaluator(self._own_simulator)
-        return self._clean_evaluator(controllers)
+            self.clean_evaluator = simulator_clean_evaluator(self._own_simulator)
+        return self.clean_evaluator(controllers)
 
     def measure(self, search):
         """Return both metric sets (clean, then ``_as_happened``) and the clean-sim seconds."""

@@ -160,7 +160,7 @@ def run_inprocess(run_config, out_dir, resume=False, progress=True):
     stop = _StopFlag()
     with Simulator(run_config.scenario, config=run_config.cell) as simulator, \
             _signals_to(stop):
-        recorder._clean_evaluator = simulator_clean_evaluator(simulator)
+        recorder.clean_evaluator = simulator_clean_evaluator(simulator)
 
         def evaluate(batch):
             return evaluate_batch(simulator, run_config, batch)
