@@ -85,6 +85,8 @@ def observation_problem(observation):
         return 'observation: not a numeric array'
     if image.shape != paper.OBSERVATION_SHAPE:
         return f'observation: shape {image.shape}, expected {paper.OBSERVATION_SHAPE}'
+    if ((image >= 0.0) & (image <= 1.0)).all():  # one pass; NaN fails both comparisons
+        return None
     if not np.isfinite(image).all():
         return 'observation: contains NaN or inf'
     if image.min() < 0.0 or image.max() > 1.0:
