@@ -63,11 +63,15 @@ def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
     # First pass: find which command was chosen (its own options are unknown yet).
-    known, _ = parser.parse_known_args(argv)
+    # -h is held back so that the chosen command's help lists its own options.
+    wants_help = [a for a in argv if a not in ('-h', '--help')]
+    known, _ = parser.parse_known_args(wants_help)
     command = getattr(known, '_command', None)
     if command is None:
+        if len(wants_help) < len(argv):
+            parser.parse_args(argv)  # prints the help of the command named so far and exits
         parser.print_help()
-        return 0 if not argv or argv[0] in ('-h', '--help') else 2
+        return 0 if not argv else 2
     module = command.load()
     module.add_arguments(known._parser)
     args = parser.parse_args(argv)
