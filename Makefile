@@ -21,7 +21,7 @@ $(STAMP): requirements.txt setup.py package.xml
 	touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/raed cell --config $(RUN_CONFIG) --out $(RUN_OUT)
+	$(BIN)/raed cell --config $(RUN_CONFIG) --out $(RUN_OUT) --resume
 
 test: $(STAMP)
 	$(BIN)/python -m pytest

@@ -5,7 +5,7 @@ Every episode message carries its episode id in ``header.stamp`` (see
 :func:`episode_stamp`), so a command, its distraction, its observation and its
 ground truth are matched exactly, whatever order they arrive in. Decoders raise
 ``ValueError`` with the reason; nodes log it and drop the message.
-docs/INTERFACES.md describes the same contract for client writers.
+README.md ("Interfaces") describes the same contract for client writers.
 """
 
 import array
