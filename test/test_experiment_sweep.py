@@ -21,7 +21,7 @@ import numpy as np
 import pytest
 
 from raed_ros import cli
-from raed_ros.experiment import plan, scheduler, summary
+from raed_ros.experiment import learning_curve, plan, scheduler, summary
 
 TINY = """/**:
   ros__parameters:
@@ -151,6 +151,15 @@ def test_a_stopped_sweep_resumes_to_the_collection_of_an_uninterrupted_one(sweep
             np.load(summary.runs_dir(reference) / name / 'collection.npz') as uninterrupted:
         for key in ('controllers', 'bds', 'episode_ids'):
             assert np.array_equal(resumed[key], uninterrupted[key]), f'{key}\n{story()}'
+
+
+def test_learning_curve_retrains_a_runs_method_on_its_collection(sweep):
+    _, out = sweep
+    rows = list(learning_curve.learning_curve(summary.runs_dir(out) / 'ae_p1.000_rep0', [1, 3]))
+    assert [r['epochs'] for r in rows] == [1, 3]
+    assert all(r['method'] == 'ae' and r['scenario'] == 'air_hockey' for r in rows)
+    assert all(math.isfinite(r['relative_prediction_error']) for r in rows)
+    assert rows[1]['train_s'] >= rows[0]['train_s']
 
 
 def test_runs_are_pinned_to_disjoint_cores():
