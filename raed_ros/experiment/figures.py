@@ -102,7 +102,7 @@ def no_move_figure(rows, path, suffix=''):
 
 
 def _suffix_title(suffix):
-    return ' (as happened, with distractions)' if suffix else ''
+    return '\n(as happened, with distractions)' if suffix else ''
 
 
 def typical_run(rows, method, level):
