@@ -26,7 +26,9 @@ NODE_PARAMETERS = {
     'workers': 0,                      # Simulator worker processes; 0 = one per core
     # A batch runs when aurora.batch_size episodes are ready, or when no target or
     # verdict came for this long (smaller batches), or when it holds max_batch.
-    'batch_idle_s': 0.2,
+    # A burst's messages arrive well under 1 ms apart; every partial batch (the
+    # metrics' re-evaluation ends with one) waits this long, so keep it short.
+    'batch_idle_s': 0.05,
     'max_batch': 1024,
     # How long to look for a distraction node at start-up before running
     # distraction-free, and how long an episode waits for its verdict.
