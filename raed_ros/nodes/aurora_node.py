@@ -8,7 +8,9 @@ trains on schedule) and records the iteration with the run recorder, so the
 run directory is the one ``raed run`` leaves. It publishes the collection's
 BDs (PointCloud2) and the run metrics (DiagnosticArray) after every iteration.
 SIGINT / SIGTERM: it stops between messages, writes a checkpoint and exits 0;
-``resume: true`` continues from it.
+``resume: true`` continues from it. A stop during the metrics' distraction-free
+re-evaluation abandons that re-evaluation (the iteration's metrics row is not
+written) rather than wait for a simulator that may never answer.
 """
 
 import sys
@@ -102,7 +104,7 @@ def drive(node, recorder, search, stop):
     while not search.done and not stop:
         try:
             report = run_iteration(search, recorder, evaluate)
-        except _Stopped:
+        except (_Stopped, episode_client.StopRequested):
             break
         log_report(logger, report)
         node.publish_state(search, report, recorder.last_metrics)
@@ -125,12 +127,16 @@ def main(args=None):
             logger.info(f'{recorder.out_dir} holds a finished run; nothing to do')
             return 0
         status = drive(node, recorder, search, stop)
+        if not stop and status == 0:
+            try:
+                summary = recorder.finish(search)
+                logger.info(f'run complete: {summary}')
+                return status
+            except episode_client.StopRequested:
+                pass  # stopped during the final re-evaluation: checkpoint below
         if stop:
             logger.info(f'{stop.signal_name or "stop"}: writing a checkpoint')
             recorder.checkpoint(search)
-        elif status == 0:
-            summary = recorder.finish(search)
-            logger.info(f'run complete: {summary}')
         return status
     except ValueError as error:
         logger.error(str(error))

@@ -21,6 +21,10 @@ from sensor_msgs.msg import Image, JointState, PointCloud2
 CLEAN_EPISODE_IDS = 10 ** 15
 
 
+class StopRequested(Exception):
+    """A stop request arrived while episodes were out; the caller checkpoints and exits."""
+
+
 class EpisodeClient:
     """Runs batches of episodes through the graph from inside a node."""
 
@@ -117,11 +121,10 @@ class EpisodeClient:
 
         Only complete results (observation and ground truth) are returned, in
         the order of ``episode_ids``; a stop request returns what has arrived.
-        ``clean``: send them on ``clean_targets`` (run distraction-free, not
-        stoppable: the metrics need every one).
+        ``clean``: send them on ``clean_targets`` (run distraction-free).
         """
         publisher = self.clean_commands if clean else self.commands
-        stop = runtime.StopFlag() if clean else self.stop
+        stop = self.stop
         episode_ids = [int(e) for e in episode_ids]
         self.outstanding = set(episode_ids)
         self.completed = 0
@@ -159,6 +162,9 @@ class EpisodeClient:
         ids = range(self._next_clean_id, self._next_clean_id + len(controllers))
         self._next_clean_id += len(controllers)
         done, _, truths = self.evaluate(ids, controllers, clean=True)
+        if self.stop:
+            # The metrics need every episode; a stop leaves them for the resumed run.
+            raise StopRequested('stop requested during the clean re-evaluation')
         if len(done) != len(controllers):
             raise RuntimeError(f'clean re-evaluation: {len(controllers) - len(done)} of '
                                f'{len(controllers)} episodes never came back')
