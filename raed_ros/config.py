@@ -62,6 +62,18 @@ def load_parameters(path, node_name=None):
     return flat
 
 
+def parameter_file(flat):
+    """Return flat parameters as a ROS 2 parameter file for every node (``/**``)."""
+    tree = {}
+    for key, value in flat.items():
+        *heads, leaf = key.split('.')
+        node = tree
+        for head in heads:
+            node = node.setdefault(head, {})
+        node[leaf] = value
+    return yaml.safe_dump({WILDCARD_NODE: {'ros__parameters': tree}}, sort_keys=False)
+
+
 def section(flat, prefix):
     """Return the keys of ``flat`` under ``prefix.``, with the prefix removed."""
     dotted = prefix + '.'

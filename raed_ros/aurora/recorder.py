@@ -33,15 +33,8 @@ FILES = {'config': 'config.yaml', 'metrics': 'metrics.csv', 'checkpoint': 'check
 
 def config_document(run_config):
     """Return ``run_config`` as a ROS 2 parameter file (nested namespaces)."""
-    import yaml
-    tree = {}
-    for key, value in run_config.to_parameters().items():
-        node = tree
-        *heads, last = key.split('.')
-        for head in heads:
-            node = node.setdefault(head, {})
-        node[last] = value
-    return yaml.safe_dump({'/**': {'ros__parameters': tree}}, sort_keys=False)
+    from raed_ros import config as config_io
+    return config_io.parameter_file(run_config.to_parameters())
 
 
 def _last(value):

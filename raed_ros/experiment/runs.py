@@ -12,6 +12,7 @@ import json
 import pathlib
 import sys
 
+from raed_ros import config as config_io
 from raed_ros import run_config as run_config_io
 import yaml
 
@@ -50,18 +51,6 @@ def job_config(job, preset_file, overrides):
     return run_config_io.load(preset_file, flat)
 
 
-def to_yaml(run_config):
-    """Return the RunConfig as a ROS 2 parameter file (``/**: ros__parameters``)."""
-    tree = {}
-    for key, value in run_config.to_parameters().items():
-        *heads, leaf = key.split('.')
-        node = tree
-        for head in heads:
-            node = node.setdefault(head, {})
-        node[leaf] = value
-    return yaml.safe_dump({'/**': {'ros__parameters': tree}}, sort_keys=False)
-
-
 def write_config(run_config, path, check_only=False):
     """
     Write the job's config to ``path``, or check it matches the one already there.
@@ -71,7 +60,7 @@ def write_config(run_config, path, check_only=False):
     nothing (a dry run).
     """
     path = pathlib.Path(path)
-    text = to_yaml(run_config)
+    text = config_io.parameter_file(run_config.to_parameters())
     if path.is_file():
         before = run_config_io.load(path).to_parameters()
         now = run_config.to_parameters()
