@@ -1,12 +1,21 @@
-# CPU preset, object arrangement: a documented reduction of Table 1 that runs one AURORA
-# run in about 2 minutes on a 2-core CPU (docs/AURORA.md, "Presets").
+# CPU preset, object_arrangement: a documented reduction of Table 1 / Table 4 that trains
+# networks which learn, sized so the issue-6 sweep fits a 2-core CPU
+# (docs/AURORA.md "Presets", docs/RESULTS.md "Choosing the CPU preset").
 # Unchanged from the paper: batch of 256 new controllers, SBX / polynomial
-# mutation (Table 1), training first at iteration 10 then every 10, every
-# network and training setting of Table 4 except the two caps below.
-# Reduced: 60 iterations (paper 4000), target size 1000 (paper 8000; l_alpha
-# scaled by 8000 / 1000 so the size control reacts as fast, relative to the
-# target), each training capped at 512 random members and 2 epochs (paper:
-# the whole collection, up to 5000 epochs with early stopping).
+# mutation (Table 1), training first at iteration 10 then every 10, the
+# networks of Tables 2 / 3, Adam's betas (Table 4).
+# Reduced budget: 60 iterations (paper 4000), target size 1000 (paper 8000;
+# l_alpha scaled by 8000 / 1000 so the size control reacts as fast, relative
+# to the target), each training on at most 512 random members for 10 epochs
+# (paper: the whole collection, up to 5000 epochs with early stopping).
+# Training changed so that 10 epochs learn (measured: at Table 4's batch 256
+# and lr 1e-4 the networks stay at the mean image, prediction error ratio
+# ~1.0): batch 32 and lr 1e-3 (8x the Adam steps per epoch at the same cost
+# per sample on this CPU, each 10x larger), the decoder's output bias started
+# at the mean pixel, and no early stopping (within a 10-epoch cap Table 4's
+# 5-epoch rule fires on validation noise; the cap is the stopping rule).
+# L follows each retrained BD space's scale (aurora.l_rescale_on_training):
+# 60 iterations are too few for the per-iteration control to catch up.
 /**:
   ros__parameters:
     scenario: object_arrangement
@@ -14,6 +23,11 @@
       iterations: 60
       target_size: 1000
       l_alpha: 4.0e-05
+      l_rescale_on_training: true
     training:
       max_train_samples: 512
-      max_epochs: 2
+      max_epochs: 10
+      batch_size: 32
+      learning_rate: 0.001
+      init_output_bias: true
+      early_stopping: false

@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from raed_ros.aurora.collection import Collection, novel_mask, rebuild_mask
-from raed_ros.aurora.threshold import (initial_threshold, principal_box_volume,
-                                       updated_threshold)
+from raed_ros.aurora.threshold import (bd_spread, initial_threshold, principal_box_volume,
+                                       rescaled_threshold, updated_threshold)
 
 
 def _members(bds):
@@ -119,6 +119,23 @@ def test_threshold_update_direction():
     assert updated_threshold(1.0, 100, 8000, 5e-6) < 1.0
     assert updated_threshold(1.0, 9000, 8000, 5e-6) == pytest.approx(1.005)
     assert updated_threshold(1.0, 8000, 8000, 5e-6) == 1.0
+
+
+def test_bd_spread_follows_scale_and_ignores_rotation_and_shift():
+    rng = np.random.default_rng(4)
+    cloud = rng.normal(size=(500, 2)) * [3.0, 0.5]
+    angle = 1.1
+    rotation = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
+    spread = bd_spread(cloud)
+    assert spread == pytest.approx(np.sqrt(np.std(cloud[:, 0]) * np.std(cloud[:, 1])), rel=0.05)
+    assert bd_spread(cloud @ rotation.T + 7.0) == pytest.approx(spread)
+    assert bd_spread(0.01 * cloud) == pytest.approx(0.01 * spread)
+    # Clouds with no spread to compare leave L alone.
+    assert bd_spread(np.zeros((10, 2))) == 0.0
+    assert bd_spread(cloud[:1]) == 0.0
+    assert rescaled_threshold(0.2, cloud, 0.01 * cloud) == pytest.approx(0.002)
+    assert rescaled_threshold(0.2, np.zeros((10, 2)), cloud) == 0.2
+    assert rescaled_threshold(0.2, cloud, np.full((10, 2), 3.0)) == 0.2
 
 
 def _brute_novel(candidates, members, threshold):

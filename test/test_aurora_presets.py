@@ -43,3 +43,6 @@ def test_cpu_presets_reduce_the_budget_but_keep_the_operators(scenario):
     assert aurora.batch_size == paper.BATCH_SIZE_CONTROLLERS
     assert aurora.first_training_iteration == paper.FIRST_TRAINING_ITERATION
     assert config.training.max_train_samples is not None
+    # The presets' training is made to learn within its cap (docs/RESULTS.md).
+    assert config.training.max_epochs <= 20 and config.training.init_output_bias
+    assert aurora.l_rescale_on_training

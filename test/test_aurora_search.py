@@ -50,6 +50,21 @@ class PrincipalComponents:
         self.fitted_sizes = list(state['fitted_sizes'])
 
 
+class ShrinkingProjection(PrincipalComponents):
+    """A fixed random projection whose scale each training multiplies by ``factor``."""
+
+    def __init__(self, seed=0, factor=0.1):
+        """Start from the random projection; ``factor`` rescales it at every fit."""
+        super().__init__(seed)
+        self.factor = factor
+
+    def fit(self, controllers, observations):
+        """Change nothing but the scale of the BD space."""
+        self.axes = self.axes * self.factor
+        self.fitted_sizes.append(len(observations))
+        return {'samples': len(observations)}
+
+
 class Truth:
     """Ground truth in the cell's layout for the toy task below."""
 
@@ -130,6 +145,30 @@ def test_l_steers_the_collection_toward_the_target():
     # here; test_aurora_collection checks convergence on a continuous stream.
     assert 0.5 * 60 < np.mean(sizes[-20:]) < 2.0 * 60
     assert search.done
+
+
+def _kept_at_first_training(factor, rescale):
+    config = AuroraConfig(batch_size=32, target_size=60, iterations=10,
+                          l_alpha=5e-6 * 8000 / 60, l_rescale_on_training=rescale)
+    search = Aurora('air_hockey', 'ae', seed=0, config=config,
+                    representation=ShrinkingProjection(0, factor))
+    for _ in range(9):
+        step(search)
+    before = search.threshold
+    report = step(search)
+    assert report.trained
+    return report.rebuild_kept, search.threshold / before
+
+
+def test_l_follows_a_retrained_bd_scale_when_asked():
+    # Same geometry at a tenth of the scale: with the rescale the rebuild keeps
+    # exactly what an unchanged space keeps; without it the collection collapses.
+    same_kept, same_ratio = _kept_at_first_training(1.0, rescale=True)
+    kept, ratio = _kept_at_first_training(0.1, rescale=True)
+    collapsed, _ = _kept_at_first_training(0.1, rescale=False)
+    assert kept == same_kept
+    assert ratio == pytest.approx(0.1 * same_ratio)
+    assert collapsed < 0.5 * kept
 
 
 def test_bad_results_are_rejected_with_reasons_and_nothing_is_lost():

@@ -40,6 +40,14 @@ class AuroraConfig:
     # largest relative step (alpha N_target) stays the paper's 0.04.
     l_alpha: float = L_ALPHA
     l_rebuild_eps: float = L_REBUILD_EPS
+    # Not in the paper: after each training, scale L by how much the retrained BD
+    # cloud grew or shrank (the geometric mean of its principal standard
+    # deviations, new over old), so L stays the same share of the BD space. The
+    # per-iteration control alone needs many iterations to follow a retrained
+    # space's new scale (the paper runs 4000 / 15000 of them); a reduced preset of
+    # 60 does not have them and its collections drift far from the target.
+    # QDax's AURORA gets the same effect by normalising the latents after training.
+    l_rescale_on_training: bool = False
     # Run bookkeeping (not in the paper): checkpoint and metric cadence in iterations.
     checkpoint_every: int = 10
     # Metrics need a distraction-free re-evaluation of new members (see

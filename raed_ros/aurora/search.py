@@ -218,12 +218,16 @@ class Aurora:
 
         The rebuild re-adds at L (1 - eps), so a retrained space that is slightly
         denser does not throw away much of the collection; L is then restored.
+        With ``l_rescale_on_training`` L first follows the BD cloud's new scale.
         """
         controllers = self.collection['controllers'].astype(np.float32)
         observations = self.collection['observations']
         report = self.representation.fit(controllers, observations)
         bds = np.asarray(self.representation.encode(controllers, observations), dtype=np.float64)
         bds = np.where(np.isfinite(bds), bds, 0.0)
+        if self.config.l_rescale_on_training:
+            self.threshold = l_control.rescaled_threshold(
+                self.threshold, self.collection['bds'], bds)
         self.collection.rebuild(bds, self.threshold * (1.0 - self.config.l_rebuild_eps))
         self.last_training = report
         return report

@@ -48,6 +48,37 @@ def initial_threshold(bds, target_size, factor):
     return float(factor * (principal_box_volume(bds) / target_size) ** (1.0 / dims))
 
 
+def bd_spread(bds):
+    """
+    Return the geometric mean of the BD cloud's principal standard deviations.
+
+    ``det(cov) ** (1 / 2d)``: one length that scales with the cloud, unlike the
+    bounding box not set by its two most extreme members. 0.0 when the cloud has
+    fewer than two members or no volume.
+    """
+    bds = np.asarray(bds, dtype=np.float64)
+    if len(bds) < 2 or not np.isfinite(bds).all():
+        return 0.0
+    covariance = np.atleast_2d(np.cov(bds, rowvar=False, ddof=0))
+    sign, log_det = np.linalg.slogdet(covariance)
+    if sign <= 0 or not np.isfinite(log_det):
+        return 0.0
+    return float(np.exp(log_det / (2.0 * bds.shape[1])))
+
+
+def rescaled_threshold(threshold, old_bds, new_bds):
+    """
+    Return L scaled by ``bd_spread(new_bds) / bd_spread(old_bds)``.
+
+    Used after a training re-encodes the collection (``aurora.l_rescale_on_training``).
+    L is returned unchanged when either cloud has no spread to compare.
+    """
+    old, new = bd_spread(old_bds), bd_spread(new_bds)
+    if old <= 0.0 or new <= 0.0:
+        return float(threshold)
+    return float(threshold * new / old)
+
+
 def updated_threshold(threshold, size, target_size, alpha):
     """
     Return l * (1 + alpha (N - N_target)), the per-iteration size control.
