@@ -18,10 +18,18 @@
       # relative step alpha * target stays Table 1's 0.04 (see raed_ros/aurora/config.py).
       target_size: 1000
       l_alpha: 4.0e-05
+      # L follows each retrained BD space's scale: 20 iterations are too few for the
+      # per-iteration control alone (docs/AURORA.md).
+      l_rescale_on_training: true
     training:
       # Table 4 allows 5000 epochs on the whole collection; RAED-LARGE (Table 3) costs
-      # 10-25 ms per sample and epoch on 2 shared CPU cores, so each training here sees at
-      # most 512 samples for at most 5 epochs (under a minute). Measured with 10 epochs
-      # on a loaded 2-core machine: 6.5 min for the whole run, 2 x 150 s of it training.
+      # ~9 ms per sample and epoch on one core here, so each training sees at most 512
+      # samples for 5 epochs (~20 s). The CPU presets' recipe that learns within such a
+      # cap (config/cpu_air_hockey.yaml, docs/RESULTS.md): batch 32, lr 1e-3, the output
+      # bias started at the mean pixel, the cap as the stopping rule.
       max_epochs: 5
       max_train_samples: 512
+      batch_size: 32
+      learning_rate: 0.001
+      init_output_bias: true
+      early_stopping: false

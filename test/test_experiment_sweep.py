@@ -162,6 +162,23 @@ def test_learning_curve_retrains_a_runs_method_on_its_collection(sweep):
     assert rows[1]['train_s'] >= rows[0]['train_s']
 
 
+def test_learning_curve_takes_training_settings_and_measures_held_out(sweep):
+    _, out = sweep
+    run_dir = summary.runs_dir(out) / 'ae_p1.000_rep0'
+    with np.load(run_dir / 'collection.npz') as data:
+        size = len(data['observations'])
+    rows = list(learning_curve.learning_curve(
+        run_dir, [2], settings={'batch_size': 8, 'init_output_bias': True},
+        train_samples=size // 2, held_out=size // 4))
+    assert rows[0]['batch_size'] == 8 and rows[0]['init_output_bias']
+    assert rows[0]['samples'] == size // 2
+    assert math.isfinite(rows[0]['relative_prediction_error'])
+    with pytest.raises(ValueError, match='samples'):
+        next(learning_curve.learning_curve(run_dir, [1], train_samples=size, held_out=1))
+    with pytest.raises(ValueError, match='training.batch_sise'):
+        next(learning_curve.learning_curve(run_dir, [1], settings={'batch_sise': 8}))
+
+
 def test_runs_are_pinned_to_disjoint_cores():
     cores = scheduler.usable_cores()
     groups = scheduler.core_groups(len(cores), 1)

@@ -20,56 +20,93 @@ import time
 import numpy as np
 
 
-def learning_curve(run_dir, epochs, learning_rate=None, seed=0):
-    """Yield one dict per entry of ``epochs`` (cumulative, warm-started fits)."""
+def learning_curve(run_dir, epochs, learning_rate=None, seed=0, settings=None,
+                   train_samples=None, held_out=600):
+    """
+    Yield one dict per entry of ``epochs`` (cumulative, warm-started fits).
+
+    ``settings`` overrides TrainingConfig fields (e.g. ``{'batch_size': 32}``);
+    early stopping is off unless ``settings`` turns it on, so every step trains
+    for exactly its epochs. With ``train_samples`` the network trains on that many
+    random members (as a capped preset's training sees them) and the error is
+    measured on ``held_out`` other members, against their squared distance to
+    the training members' mean image; without it, on the whole collection.
+    """
     import torch
     torch.set_num_threads(1)
+    from raed_ros import config as config_io
     from raed_ros.models import make_representation, TrainingConfig
     run_dir = pathlib.Path(run_dir)
     summary = json.loads((run_dir / 'summary.json').read_text())
     with np.load(run_dir / 'collection.npz') as data:
         controllers = data['controllers'].astype(np.float32)
         observations = data['observations'].astype(np.float32)
-    config = TrainingConfig(early_stopping=False)
+    values = {'early_stopping': False}
     if learning_rate is not None:
-        config = dataclasses.replace(config, learning_rate=learning_rate)
+        values['learning_rate'] = learning_rate
+    values.update(settings or {})
+    config = config_io.build_dataclass(TrainingConfig, values, prefix='training.')
+    if train_samples is None:
+        train_idx = test_idx = np.arange(len(observations))
+    else:
+        if train_samples + held_out > len(observations):
+            raise ValueError(f'--samples: {train_samples} + {held_out} held out exceeds the '
+                             f'collection of {len(observations)}')
+        order = np.random.default_rng(seed).permutation(len(observations))
+        train_idx, test_idx = order[:train_samples], order[-held_out:]
+    mean_image = observations[train_idx].mean(0)
+    baseline = ((observations[test_idx] - mean_image) ** 2).reshape(
+        len(test_idx), -1).sum(1).mean()
     representation = make_representation(summary['method'], scenario=summary['scenario'],
                                          config=config, seed=seed)
-    baseline = ((observations - observations.mean(0)) ** 2).reshape(
-        len(observations), -1).sum(1).mean()
     done, seconds = 0, 0.0
     for target in epochs:
         representation.config = dataclasses.replace(config, max_epochs=target - done)
         started = time.perf_counter()
-        representation.fit(controllers, observations)
+        representation.fit(controllers[train_idx], observations[train_idx])
         seconds += time.perf_counter() - started
         done = target
-        predictions = representation.predict(controllers, observations)
-        error = ((predictions - observations) ** 2).reshape(len(observations), -1).sum(1).mean()
+        predictions = representation.predict(controllers[test_idx], observations[test_idx])
+        error = ((predictions - observations[test_idx]) ** 2).reshape(
+            len(test_idx), -1).sum(1).mean()
         yield {'method': summary['method'], 'scenario': summary['scenario'],
-               'samples': len(observations), 'epochs': done,
-               'learning_rate': config.learning_rate, 'train_s': seconds,
+               'samples': len(train_idx), 'epochs': done,
+               'learning_rate': config.learning_rate, 'batch_size': config.batch_size,
+               'init_output_bias': config.init_output_bias, 'train_s': seconds,
                'relative_prediction_error': float(error / baseline)}
 
 
 def main(argv=None):
     """Print the learning curve of one run's method on its collection, as markdown."""
+    from raed_ros.experiment import runs
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('run_dir', help='a finished run directory (summary.json, collection.npz)')
     parser.add_argument('--epochs', default='2,8,32',
                         help='cumulative epochs (default: %(default)s)')
     parser.add_argument('--lr', type=float, help='learning rate (default: Table 4, 1e-4)')
+    parser.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                        help='a TrainingConfig field, e.g. batch_size=32 (repeatable)')
+    parser.add_argument('--samples', type=int,
+                        help='train on this many random members, measure on 600 others')
     args = parser.parse_args(argv)
     epochs = sorted({int(e) for e in args.epochs.split(',')})
     if epochs[0] < 1:
         parser.error('--epochs: every entry must be >= 1')
-    print('| run | method | samples | learning rate | epochs | training s | '
-          'prediction error / mean image |\n| --- | --- | --- | --- | --- | --- | --- |',
-          flush=True)
-    for row in learning_curve(args.run_dir, epochs, args.lr):
-        print(f'| {pathlib.Path(args.run_dir).name} | {row["method"]} | {row["samples"]} | '
-              f'{row["learning_rate"]:g} | {row["epochs"]} | {row["train_s"]:.0f} | '
-              f'{row["relative_prediction_error"]:.3f} |', flush=True)
+    try:
+        settings = runs.parse_overrides(args.set)
+        rows = learning_curve(args.run_dir, epochs, args.lr, settings=settings,
+                              train_samples=args.samples)
+        print('| run | method | samples | batch | learning rate | output bias at mean | epochs '
+              '| training s | prediction error / mean image |\n'
+              '| --- | --- | --- | --- | --- | --- | --- | --- | --- |', flush=True)
+        for row in rows:
+            print(f'| {pathlib.Path(args.run_dir).name} | {row["method"]} | {row["samples"]} | '
+                  f'{row["batch_size"]} | {row["learning_rate"]:g} | '
+                  f'{"yes" if row["init_output_bias"] else "no"} | {row["epochs"]} | '
+                  f'{row["train_s"]:.0f} | {row["relative_prediction_error"]:.3f} |',
+                  flush=True)
+    except ValueError as error:
+        parser.error(str(error))
     return 0
 
 
