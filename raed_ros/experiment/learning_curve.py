@@ -87,7 +87,9 @@ def main(argv=None):
     parser.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
                         help='a TrainingConfig field, e.g. batch_size=32 (repeatable)')
     parser.add_argument('--samples', type=int,
-                        help='train on this many random members, measure on 600 others')
+                        help='train on this many random members, measure on --held-out others')
+    parser.add_argument('--held-out', type=int, default=600,
+                        help='members measured with --samples (default: %(default)s)')
     args = parser.parse_args(argv)
     epochs = sorted({int(e) for e in args.epochs.split(',')})
     if epochs[0] < 1:
@@ -95,7 +97,7 @@ def main(argv=None):
     try:
         settings = runs.parse_overrides(args.set)
         rows = learning_curve(args.run_dir, epochs, args.lr, settings=settings,
-                              train_samples=args.samples)
+                              train_samples=args.samples, held_out=args.held_out)
         print('| run | method | samples | batch | learning rate | output bias at mean | epochs '
               '| training s | prediction error / mean image |\n'
               '| --- | --- | --- | --- | --- | --- | --- | --- | --- |', flush=True)
