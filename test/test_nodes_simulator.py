@@ -127,3 +127,82 @@ def test_without_distraction_node_the_cell_runs_distraction_free_in_its_namespac
     assert all(client.applied[e] == [None] for e in ids + more)
     notices = [line for line in world.lines if 'running distraction-free' in line]
     assert len(notices) == 1
+
+
+def test_submitted_chunks_equal_one_evaluation():
+    rng = np.random.default_rng(8)
+    controllers = rng.random((10, 4))
+    distractions = [draw_distraction(SCENARIO, 0.5, SEED, e) for e in range(10)]
+    for workers in (0, 2):
+        woken = []
+        with Simulator(SCENARIO, workers=workers) as sim:
+            expected = sim.evaluate(controllers, distractions)
+            chunks = [sim.submit(controllers[a:b], distractions[a:b],
+                                 callback=lambda: woken.append(1))
+                      for a, b in ((0, 3), (3, 4), (4, 10))]
+            episodes = [e for chunk in chunks for e in chunk.episodes(timeout=60)]
+        assert all(chunk.ready() for chunk in chunks) and len(woken) == 3
+        for got, want in zip(episodes, expected, strict=True):
+            assert np.array_equal(got.observation, want.observation)
+            assert np.array_equal(got.ground_truth.trajectory, want.ground_truth.trajectory)
+            assert got.ground_truth.distraction == want.ground_truth.distraction
+
+
+def test_results_published_chunk_by_chunk_from_workers_equal_in_process(ros_world):
+    world = ros_world
+    world.launch({'simulator_node': simulator({'workers': 2, 'chunk_size': 4}),
+                  'distraction_node': node_command('distraction_node', {
+                      'scenario': SCENARIO, 'stochasticity': 1.0, 'seed': SEED})},
+                 main='simulator_node')
+    client = Client(world)
+    client.wait_matched(2)
+    world.spin_until(lambda: world.log_contains('ready'), STARTUP_S, 'the simulator')
+    controllers = np.random.default_rng(4).random((23, 4))   # not a multiple of 4
+    ids = client.send(controllers, first_id=1000)
+    client.wait_results(ids)
+    with Simulator(SCENARIO, workers=1) as sim:
+        expected = sim.evaluate(controllers, [draw_distraction(SCENARIO, 1.0, SEED, e)
+                                              for e in ids])
+    for episode_id, episode in zip(ids, expected):
+        (image,), (truth,) = client.images[episode_id], client.truths[episode_id]
+        assert np.array_equal(convert.image_to_observation(image)[1], episode.observation)
+        assert np.array_equal(truth.final_positions, episode.ground_truth.final_positions)
+        assert np.array_equal(truth.trajectory, episode.ground_truth.trajectory)
+        assert client.applied[episode_id] == [episode.ground_truth.distraction]
+
+
+def test_bad_stamps_are_dropped_by_the_distraction_node_and_the_simulator(ros_world):
+    world = ros_world
+    world.launch({'simulator_node': simulator(),
+                  'distraction_node': node_command('distraction_node', {
+                      'scenario': SCENARIO, 'stochasticity': 1.0, 'seed': SEED})},
+                 main='simulator_node')
+    client = Client(world)
+    verdicts = []
+    client.node.create_subscription(DiagnosticArray, topics.DISTRACTIONS, verdicts.append,
+                                    qos.EPISODE)
+    fake_verdicts = client.node.create_publisher(DiagnosticArray, topics.DISTRACTIONS,
+                                                 qos.EPISODE)
+    client.wait_matched(2)
+    world.spin_until(lambda: world.log_contains('ready'), STARTUP_S, 'the simulator')
+    world.spin_until(lambda: fake_verdicts.get_subscription_count() > 0, STARTUP_S,
+                     'the simulator on the verdict topic')
+    bad = convert.controller_to_joint_state([0.5] * 4, 300)
+    bad.header.stamp.nanosec = 1_500_000_000           # encodes no episode id
+    client.commands.publish(bad)
+    bad_verdict = convert.distraction_to_message(None, 301, 'table')
+    bad_verdict.header.stamp.sec = -3
+    fake_verdicts.publish(bad_verdict)
+    ids = client.send(np.full((2, 4), 0.3), first_id=310)
+    client.wait_results(ids)
+    for node, text in (('distraction_node', 'dropped controller target'),
+                       ('simulator_node', 'dropped controller target'),
+                       ('simulator_node', 'dropped distraction')):
+        world.spin_until(lambda: any(
+            f'[{node}]' in line and text in line and 'encodes no episode id' in line
+            for line in world.lines), 10, f'{node} to log {text!r}')
+    # Only the good commands got verdicts (plus the test's own fake one).
+    stamps = [(m.header.stamp.sec, m.header.stamp.nanosec) for m in verdicts]
+    assert sorted(s for s in stamps if s[0] >= 0) == [(0, 310), (0, 311)]
+    assert world.graphs[0].processes['distraction_node'].poll() is None
+    assert world.graphs[0].processes['simulator_node'].poll() is None

@@ -99,7 +99,9 @@ def run_graph_timed(config_path, out_dir, timeout_s):
     tick = time.perf_counter()
     with launcher.ProcessGraph(commands, env=env, sink=lines.append) as graph:
         status = graph.wait(timeout_s)
-    seconds = time.perf_counter() - tick
+        # The run ends when aurora_node exits; stopping the simulator and
+        # distraction nodes afterwards (they serve until told to stop) is not part of it.
+        seconds = time.perf_counter() - tick
     if status != 0:
         raise RuntimeError(f'graph run failed with status {status}:\n' + '\n'.join(lines[-40:]))
     return _run_line('graph', seconds, out_dir)

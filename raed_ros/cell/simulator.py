@@ -70,6 +70,38 @@ def _shutdown(pool):
     pool.join()
 
 
+class _Done:
+    """A result already computed, shaped like ``multiprocessing.pool.AsyncResult``."""
+
+    def __init__(self, value):
+        self._value = value
+
+    def ready(self):
+        return True
+
+    def get(self, timeout=None):
+        return self._value
+
+
+class Submitted:
+    """Episodes handed to :meth:`Simulator.submit`: poll :meth:`ready`, then :meth:`episodes`."""
+
+    def __init__(self, result, distractions):
+        """Wrap the pool's pending result of one chunk."""
+        self._result = result
+        self._distractions = distractions
+        self.cpu_s = None
+
+    def ready(self):
+        """Return True once the episodes are done (or failed)."""
+        return self._result.ready()
+
+    def episodes(self, timeout=None):
+        """Return the :class:`Episode` list in input order (waits up to ``timeout``)."""
+        packed, self.cpu_s = self._result.get(timeout)
+        return _unpack(packed, self._distractions)
+
+
 class Simulator:
     """
     Evaluate batches of controllers of one scenario, in parallel when workers > 1.
@@ -111,18 +143,8 @@ class Simulator:
         ``controllers`` is (N, D) in [0, 1]; ``distractions`` a list of N
         Distraction-or-None (None: no distraction anywhere).
         """
-        if self._closed:
-            raise ValueError('simulator: closed; create a new Simulator')
-        array = validate_controllers(self.scenario, controllers)
+        array, distractions = self._validated(controllers, distractions)
         count = len(array)
-        if distractions is None:
-            distractions = [None] * count
-        distractions = list(distractions)
-        if len(distractions) != count:
-            raise ValueError(f'distractions: expected {count} entries (one per controller), '
-                             f'got {len(distractions)}')
-        for i, distraction in enumerate(distractions):
-            validate_distraction(self.scenario, distraction, field=f'distractions[{i}]')
         self.last_cpu_s = 0.0
         if count == 0:
             return []
@@ -139,6 +161,44 @@ class Simulator:
             episodes.extend(_unpack(packed, chunk_distractions))
             self.last_cpu_s += cpu_s
         return episodes
+
+    def submit(self, controllers, distractions=None, callback=None):
+        """
+        Start running one episode per controller and return at once; see :class:`Submitted`.
+
+        Same arguments, checks and results as :meth:`evaluate`, but the
+        episodes run as one chunk on one worker while the caller goes on, so
+        a caller that submits chunks as their inputs arrive (the simulator
+        node) keeps the workers busy while it sends finished results. Without
+        workers the chunk runs here, before ``submit`` returns.
+        ``callback()``, if given, is called once the results are ready (from
+        the pool's result thread: it should only wake the caller up).
+        """
+        array, distractions = self._validated(controllers, distractions)
+        args = (self.scenario, self.config, array, distractions)
+        if self._pool is None:
+            submitted = Submitted(_Done(run_chunk(*args)), distractions)
+            if callback is not None:
+                callback()
+            return submitted
+        notify = None if callback is None else (lambda _: callback())
+        return Submitted(self._pool.apply_async(_run_chunk_args, (args,), callback=notify,
+                                                error_callback=notify), distractions)
+
+    def _validated(self, controllers, distractions):
+        if self._closed:
+            raise ValueError('simulator: closed; create a new Simulator')
+        array = validate_controllers(self.scenario, controllers)
+        count = len(array)
+        if distractions is None:
+            distractions = [None] * count
+        distractions = list(distractions)
+        if len(distractions) != count:
+            raise ValueError(f'distractions: expected {count} entries (one per controller), '
+                             f'got {len(distractions)}')
+        for i, distraction in enumerate(distractions):
+            validate_distraction(self.scenario, distraction, field=f'distractions[{i}]')
+        return array, distractions
 
     def close(self):
         """Stop the workers; safe to call twice."""

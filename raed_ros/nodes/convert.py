@@ -6,6 +6,11 @@ Every episode message carries its episode id in ``header.stamp`` (see
 ground truth are matched exactly, whatever order they arrive in. Decoders raise
 ``ValueError`` with the reason; nodes log it and drop the message.
 README.md ("Interfaces") describes the same contract for client writers.
+
+Each encoder has a ``*_bytes`` twin returning the serialized message (the
+nodes publish those, :mod:`raed_ros.nodes.wire`), and every decoder takes a
+typed message or its serialized bytes (what a ``raw=True`` subscription
+delivers).
 """
 
 import array
@@ -16,6 +21,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from raed_ros import paper
+from raed_ros.nodes import wire
 from sensor_msgs.msg import Image, JointState, PointCloud2, PointField
 
 NANOSECONDS = 1_000_000_000
@@ -42,6 +48,18 @@ def stamp_episode(stamp):
     if stamp.sec < 0 or stamp.nanosec >= NANOSECONDS:
         raise ValueError(f'stamp {stamp.sec}.{stamp.nanosec:09d} encodes no episode id')
     return stamp.sec * NANOSECONDS + stamp.nanosec
+
+
+def _wire_stamp(episode_id):
+    stamp = episode_stamp(episode_id)
+    return stamp.sec, stamp.nanosec
+
+
+def message_episode(msg, msg_type=JointState):
+    """Return the episode id in the stamp of a message (typed or serialized ``msg_type``)."""
+    if isinstance(msg, (bytes, bytearray, memoryview)):
+        msg = wire.read_header(msg, msg_type)
+    return stamp_episode(msg.header.stamp)
 
 
 # --- controller <-> sensor_msgs/JointState ---------------------------------------
@@ -97,7 +115,10 @@ def angles_to_controller(angles):
             if mapped == angle:
                 break
             value = math.nextafter(value, math.inf if mapped < angle else -math.inf)
-        controller.append(value if _angle(value) == angle else guess)
+        else:
+            if _angle(value) != angle:
+                value = guess
+        controller.append(value)
     return np.array(controller)
 
 
@@ -111,8 +132,18 @@ def controller_to_joint_state(controller, episode_id):
     return msg
 
 
+def controller_to_joint_state_bytes(controller, episode_id):
+    """Return :func:`controller_to_joint_state` serialized (what the nodes publish)."""
+    controller = np.asarray(controller, dtype=np.float64)
+    names = _JOINT_NAMES.get(controller.size) or joint_names(controller.size)
+    return wire.joint_state(_wire_stamp(episode_id), names,
+                            controller_to_angles(controller).astype('<f8').tobytes())
+
+
 def joint_state_to_controller(msg, controller_dim):
-    """Decode a JointState command; return ``(episode_id, controller)``."""
+    """Decode a JointState command (typed or serialized); return ``(episode_id, controller)``."""
+    if isinstance(msg, (bytes, bytearray, memoryview)):
+        msg = wire.read_joint_state(msg)
     names = list(msg.name)
     positions = list(msg.position)
     expected = _JOINT_NAMES.get(controller_dim) or joint_names(controller_dim)
@@ -131,8 +162,7 @@ def joint_state_to_controller(msg, controller_dim):
 
 # --- observation <-> sensor_msgs/Image ---------------------------------------------
 
-def observation_to_image(observation, episode_id, frame_id, encoding='32FC1'):
-    """Encode a (40, 40) observation in [0, 1] as an Image (row 0 = table top edge)."""
+def _image_pixels(observation, encoding):
     observation = np.asarray(observation, dtype=np.float32)
     if observation.shape != paper.OBSERVATION_SHAPE:
         raise ValueError(f'observation shape {observation.shape}, expected '
@@ -143,19 +173,34 @@ def observation_to_image(observation, episode_id, frame_id, encoding='32FC1'):
         pixels = np.round(np.clip(observation, 0.0, 1.0) * 255.0).astype(np.uint8)
     else:
         raise ValueError(f'encoding: expected one of {OBSERVATION_ENCODINGS}, got {encoding!r}')
+    return observation.shape, pixels.tobytes()
+
+
+def observation_to_image(observation, episode_id, frame_id, encoding='32FC1'):
+    """Encode a (40, 40) observation in [0, 1] as an Image (row 0 = table top edge)."""
+    (height, width), pixels = _image_pixels(observation, encoding)
     msg = Image()
     msg.header.stamp = episode_stamp(episode_id)
     msg.header.frame_id = frame_id
-    msg.height, msg.width = observation.shape
+    msg.height, msg.width = height, width
     msg.encoding = encoding
     msg.is_bigendian = 0
-    msg.step = msg.width * _BYTES_PER_PIXEL[encoding]
-    msg.data = array.array('B', pixels.tobytes())
+    msg.step = width * _BYTES_PER_PIXEL[encoding]
+    msg.data = array.array('B', pixels)
     return msg
 
 
+def observation_to_image_bytes(observation, episode_id, frame_id, encoding='32FC1'):
+    """Return :func:`observation_to_image` serialized (what the simulator publishes)."""
+    (height, width), pixels = _image_pixels(observation, encoding)
+    return wire.image(_wire_stamp(episode_id), frame_id, height, width, encoding, 0,
+                      width * _BYTES_PER_PIXEL[encoding], pixels)
+
+
 def image_to_observation(msg):
-    """Decode an observation Image; return ``(episode_id, (40, 40) float32 in [0, 1])``."""
+    """Decode an observation Image (typed or serialized); return ``(episode_id, (40, 40))``."""
+    if isinstance(msg, (bytes, bytearray, memoryview)):
+        msg = wire.read_image(msg)
     if (msg.height, msg.width) != paper.OBSERVATION_SHAPE:
         raise ValueError(f'Image is {msg.height}x{msg.width}, expected '
                          f'{paper.OBSERVATION_SHAPE[0]}x{paper.OBSERVATION_SHAPE[1]}')
@@ -166,15 +211,18 @@ def image_to_observation(msg):
     if msg.step < row_bytes or len(msg.data) != msg.step * msg.height:
         raise ValueError(f'Image step {msg.step} / {len(msg.data)} bytes do not fit '
                          f'{msg.height}x{msg.width} {msg.encoding}')
-    rows = np.frombuffer(msg.data, dtype=np.uint8).reshape(msg.height, msg.step)[:, :row_bytes]
+    pixels = np.frombuffer(msg.data, dtype=np.uint8)
+    if msg.step != row_bytes:
+        pixels = np.ascontiguousarray(pixels.reshape(msg.height, msg.step)[:, :row_bytes])
     if msg.encoding == 'mono8':
-        observation = rows.astype(np.float32) / np.float32(255.0)
+        observation = pixels.reshape(paper.OBSERVATION_SHAPE).astype(np.float32)
+        observation /= np.float32(255.0)
     else:
         dtype = '>f4' if msg.is_bigendian else '<f4'
-        observation = np.ascontiguousarray(rows).view(dtype).astype(np.float32)
-        if not np.all(np.isfinite(observation)):
-            raise ValueError('Image contains NaN or infinity')
-        if observation.min() < 0.0 or observation.max() > 1.0:
+        observation = pixels.view(dtype).reshape(paper.OBSERVATION_SHAPE).astype(np.float32)
+        if not (observation.min() >= 0.0 and observation.max() <= 1.0):
+            if not np.all(np.isfinite(observation)):
+                raise ValueError('Image contains NaN or infinity')
             raise ValueError('Image pixels outside [0, 1]')
     return stamp_episode(msg.header.stamp), observation
 
@@ -189,19 +237,34 @@ def distraction_to_message(distraction, episode_id, frame_id):
     ``force``, ``puck``), ``values`` the fields of ``Distraction.to_dict()`` as
     JSON (floats round-trip exactly).
     """
+    message, values = _distraction_values(distraction)
     msg = DiagnosticArray()
     msg.header.stamp = episode_stamp(episode_id)
     msg.header.frame_id = frame_id
-    fields = {} if distraction is None else distraction.to_dict()
     status = DiagnosticStatus(level=DiagnosticStatus.OK, name=DISTRACTION_STATUS,
-                              message=fields.get('kind', NO_DISTRACTION))
-    status.values = [KeyValue(key=k, value=json.dumps(v)) for k, v in fields.items()]
+                              message=message)
+    status.values = [KeyValue(key=k, value=v) for k, v in values]
     msg.status = [status]
     return msg
 
 
+def _distraction_values(distraction):
+    fields = {} if distraction is None else distraction.to_dict()
+    return (fields.get('kind', NO_DISTRACTION),
+            [(k, json.dumps(v)) for k, v in fields.items()])
+
+
+def distraction_to_message_bytes(distraction, episode_id, frame_id):
+    """Return :func:`distraction_to_message` serialized (what the nodes publish)."""
+    message, values = _distraction_values(distraction)
+    return wire.diagnostic_array(_wire_stamp(episode_id), frame_id, [
+        (DiagnosticStatus.OK[0], DISTRACTION_STATUS, message, '', values)])
+
+
 def message_to_distraction(msg, distraction_cls):
-    """Decode a verdict; return ``(episode_id, Distraction or None)``."""
+    """Decode a verdict (typed or serialized); return ``(episode_id, Distraction or None)``."""
+    if isinstance(msg, (bytes, bytearray, memoryview)):
+        msg = wire.read_diagnostic_array(msg)
     if len(msg.status) != 1 or msg.status[0].name != DISTRACTION_STATUS:
         raise ValueError(f'expected one status named {DISTRACTION_STATUS!r}')
     status = msg.status[0]
@@ -224,6 +287,7 @@ GROUND_TRUTH_DTYPE = np.dtype({'names': ['x', 'y', 'object', 'moved'],
                                'offsets': [0, 8, 16, 20], 'itemsize': 24})
 _GROUND_TRUTH_FIELDS = [('x', 0, PointField.FLOAT64), ('y', 8, PointField.FLOAT64),
                         ('object', 16, PointField.INT32), ('moved', 20, PointField.UINT8)]
+_GROUND_TRUTH_WIRE_FIELDS = [(n, o, t, 1) for n, o, t in _GROUND_TRUTH_FIELDS]
 TRAJECTORY_ROW = -1
 
 
@@ -236,15 +300,7 @@ def ground_truth_to_cloud(ground_truth, episode_id, frame_id):
     ``moved`` = 1 if it moved), then the trajectory samples (``object`` = -1).
     The distraction applied travels separately (:func:`distraction_to_message`).
     """
-    positions = np.asarray(ground_truth.final_positions, dtype=np.float64).reshape(-1, 2)
-    trajectory = np.zeros((0, 2)) if ground_truth.trajectory is None else np.asarray(
-        ground_truth.trajectory, dtype=np.float64).reshape(-1, 2)
-    rows = np.zeros(len(positions) + len(trajectory), dtype=GROUND_TRUTH_DTYPE)
-    rows['x'] = np.concatenate([positions[:, 0], trajectory[:, 0]])
-    rows['y'] = np.concatenate([positions[:, 1], trajectory[:, 1]])
-    rows['object'][:len(positions)] = np.arange(len(positions))
-    rows['object'][len(positions):] = TRAJECTORY_ROW
-    rows['moved'][:len(positions)] = np.asarray(ground_truth.moved, dtype=bool)
+    rows = _ground_truth_rows(ground_truth)
     msg = PointCloud2()
     msg.header.stamp = episode_stamp(episode_id)
     msg.header.frame_id = frame_id
@@ -259,27 +315,62 @@ def ground_truth_to_cloud(ground_truth, episode_id, frame_id):
     return msg
 
 
+def _xy(rows):
+    """Return the (N, 2) float64 view of the ``x``, ``y`` fields of ground-truth rows."""
+    return np.ndarray((len(rows), 2), dtype='<f8', buffer=rows,
+                      strides=(GROUND_TRUTH_DTYPE.itemsize, 8))
+
+
+def _ground_truth_rows(ground_truth):
+    positions = np.asarray(ground_truth.final_positions, dtype=np.float64).reshape(-1, 2)
+    trajectory = np.zeros((0, 2)) if ground_truth.trajectory is None else np.asarray(
+        ground_truth.trajectory, dtype=np.float64).reshape(-1, 2)
+    objects = len(positions)
+    rows = np.zeros(objects + len(trajectory), dtype=GROUND_TRUTH_DTYPE)
+    xy = _xy(rows)
+    xy[:objects] = positions
+    xy[objects:] = trajectory
+    rows['object'][:objects] = np.arange(objects)
+    rows['object'][objects:] = TRAJECTORY_ROW
+    rows['moved'][:objects] = np.asarray(ground_truth.moved, dtype=bool)
+    return rows
+
+
+def ground_truth_to_cloud_bytes(ground_truth, episode_id, frame_id):
+    """Return :func:`ground_truth_to_cloud` serialized (what the simulator publishes)."""
+    rows = _ground_truth_rows(ground_truth)
+    return wire.point_cloud(_wire_stamp(episode_id), frame_id, 1, len(rows),
+                            _GROUND_TRUTH_WIRE_FIELDS, False, GROUND_TRUTH_DTYPE.itemsize,
+                            GROUND_TRUTH_DTYPE.itemsize * len(rows), rows.tobytes(), True)
+
+
 def cloud_to_ground_truth(msg, ground_truth_cls, distraction=None):
     """
     Decode ground truth; return ``(episode_id, GroundTruth)``.
 
     No trajectory rows -> ``trajectory`` None (object arrangement). The
     distraction applied comes from its own message and is passed in.
+    ``msg`` is a typed message or its serialized bytes.
     """
+    if isinstance(msg, (bytes, bytearray, memoryview)):
+        msg = wire.read_point_cloud(msg)
     layout = [(f.name, f.offset, f.datatype, f.count) for f in msg.fields]
-    if layout != [(n, o, t, 1) for n, o, t in _GROUND_TRUTH_FIELDS] or msg.is_bigendian \
+    if layout != _GROUND_TRUTH_WIRE_FIELDS or msg.is_bigendian \
             or msg.point_step != GROUND_TRUTH_DTYPE.itemsize:
         raise ValueError('ground truth cloud: fields are not x, y, object, moved')
     if len(msg.data) != msg.point_step * msg.width * msg.height:
         raise ValueError('ground truth cloud: data size does not match its points')
     rows = np.frombuffer(msg.data, dtype=GROUND_TRUTH_DTYPE)
-    objects = rows[rows['object'] >= 0]
-    if not len(objects) or not np.array_equal(objects['object'], np.arange(len(objects))):
+    index = rows['object']
+    is_object = index >= 0
+    objects = index[is_object]
+    if not len(objects) or objects.tolist() != list(range(len(objects))):
         raise ValueError('ground truth cloud: object rows missing or out of order')
-    samples = rows[rows['object'] == TRAJECTORY_ROW]
-    trajectory = np.stack([samples['x'], samples['y']], axis=1) if len(samples) else None
-    truth = ground_truth_cls(final_positions=np.stack([objects['x'], objects['y']], axis=1),
-                             trajectory=trajectory, moved=objects['moved'].astype(bool),
+    xy = _xy(rows)
+    is_sample = index == TRAJECTORY_ROW
+    trajectory = xy[is_sample] if is_sample.any() else None
+    truth = ground_truth_cls(final_positions=xy[is_object], trajectory=trajectory,
+                             moved=rows['moved'][is_object].astype(bool),
                              distraction=distraction)
     return stamp_episode(msg.header.stamp), truth
 

@@ -5,7 +5,9 @@ For every controller target it sees, it draws the episode's distraction with
 :func:`raed_ros.cell.draw_distraction` keyed by (seed, episode id), exactly as
 the in-process runner does, and publishes the verdict (also "none") so the
 simulator knows what to apply. With probability ``stochasticity`` (the
-environment stochasticity) an episode gets a DI.
+environment stochasticity) an episode gets a DI. It reads only the stamp of
+each (serialized) command and publishes serialized verdicts
+(:mod:`raed_ros.nodes.wire`).
 """
 
 import sys
@@ -31,20 +33,20 @@ class DistractionNode(Node):
         self._draw = draw_distraction
         self.verdicts = self.create_publisher(DiagnosticArray, topics.DISTRACTIONS, qos.EPISODE)
         self.commands = self.create_subscription(JointState, topics.CONTROLLER_TARGETS,
-                                                 self.on_command, qos.EPISODE)
+                                                 self.on_command, qos.EPISODE, raw=True)
         self.get_logger().info(f'{self.run.scenario}: stochasticity {self.run.stochasticity}, '
                                f'seed {self.run.seed}')
 
     def on_command(self, msg):
         """Publish the distraction verdict of the commanded episode."""
         try:
-            episode_id = convert.stamp_episode(msg.header.stamp)
+            episode_id = convert.message_episode(msg, JointState)
         except ValueError as error:
             self.get_logger().warning(f'dropped controller target: {error}')
             return
         distraction = self._draw(self.run.scenario, self.run.stochasticity, self.run.seed,
                                  episode_id)
-        self.verdicts.publish(convert.distraction_to_message(
+        self.verdicts.publish(convert.distraction_to_message_bytes(
             distraction, episode_id, self.params['table_frame']))
 
 

@@ -3,11 +3,12 @@ The AURORA node's side of the episode topics: send a batch, gather its results.
 
 :class:`EpisodeClient` publishes one JointState per controller and collects the
 observation Image, ground-truth PointCloud2 and applied distraction of each
-episode by stamp. A
-result for an episode not outstanding, or a second result for one, is logged
-and dropped. Episodes still missing after ``result_timeout_s`` are sent again
-(up to ``max_resends`` times); what never comes back is reported missing, and
-AURORA carries on without it.
+episode by stamp, decoding each result as it arrives. Messages travel
+serialized (:mod:`raed_ros.nodes.wire`). A result for an episode not
+outstanding, or a second result for one, is logged and dropped. Episodes
+still missing after ``result_timeout_s`` are sent again (up to
+``max_resends`` times); what never comes back is reported missing, and AURORA
+carries on without it.
 """
 
 import dataclasses
@@ -43,11 +44,11 @@ class EpisodeClient:
         self._next_clean_id = CLEAN_EPISODE_IDS
         image_qos = qos.observation_qos(params['observation_reliability'])
         self.images = node.create_subscription(Image, topics.OBSERVATION, self.on_image,
-                                               image_qos)
+                                               image_qos, raw=True)
         self.truths = node.create_subscription(PointCloud2, topics.GROUND_TRUTH, self.on_truth,
-                                               qos.EPISODE)
+                                               qos.EPISODE, raw=True)
         self.applied = node.create_subscription(DiagnosticArray, topics.APPLIED_DISTRACTION,
-                                                self.on_applied, qos.EPISODE)
+                                                self.on_applied, qos.EPISODE, raw=True)
         self.subscriptions = (self.images, self.truths, self.applied)
         self.outstanding = set()
         self.completed = 0
@@ -132,7 +133,7 @@ class EpisodeClient:
         todo = list(zip(episode_ids, controllers))
         for attempt in range(self.params['max_resends'] + 1):
             for episode_id, controller in todo:
-                publisher.publish(convert.controller_to_joint_state(controller, episode_id))
+                publisher.publish(convert.controller_to_joint_state_bytes(controller, episode_id))
             self.node.get_logger().debug(f'sent {len(todo)} targets')
             if runtime.spin_until(self.executor, self._complete, stop,
                                   self.params['result_timeout_s'], self.subscriptions) or stop:

@@ -134,13 +134,9 @@ def declare_run_parameters(node, sections=RUN_SECTIONS):
 
 
 @dataclasses.dataclass
-class NodeRunConfig:
-    """The top level of a RunConfig plus the sections a node declared."""
+class NodeRunConfig(run_config._TopLevel):
+    """The top level of a RunConfig (its fields, inherited) plus the sections a node declared."""
 
-    scenario: str = 'air_hockey'
-    method: str = 'raed'
-    stochasticity: float = 0.0
-    seed: int = 0
     cell: object = None
     aurora: object = None
 

@@ -1,12 +1,16 @@
 """
 simulator_node: runs the robot cell for every controller target it receives.
 
-Commands are gathered into batches (a burst of targets followed by a short
-quiet spell, ``batch_idle_s``) and run together on
-:class:`raed_ros.cell.Simulator`, which spreads them over the cores; batching
-never changes an episode's outcome. Each episode runs with the distraction the
-distraction node announced for it. Without a distraction node (none appears
-within ``distraction_wait_s``) the cell runs distraction-free and says so once.
+Episodes run in chunks on the workers of :class:`raed_ros.cell.Simulator` as
+soon as their target and distraction verdict are in (``chunk_size`` at a
+time, or fewer when a worker would otherwise wait), and each chunk's results
+are published as soon as it finishes, while later chunks still run: the
+messaging overlaps the simulation. How a batch is chunked never changes an
+episode's outcome. Each episode runs with the distraction the distraction node
+announced for it. Without a distraction node (none appears within
+``distraction_wait_s``) the cell runs distraction-free and says so once.
+Messages travel serialized (:mod:`raed_ros.nodes.wire`): no Python message
+objects on the hot path.
 """
 
 import collections
@@ -24,12 +28,10 @@ NODE_PARAMETERS = {
     'table_frame': 'table',            # frame_id of the ground truth (table coordinates)
     'observation_encoding': '32FC1',   # or mono8 (8-bit, lossy)
     'workers': 0,                      # Simulator worker processes; 0 = one per core
-    # A batch runs when aurora.batch_size episodes are ready, or when no target or
-    # verdict came for this long (smaller batches), or when it holds max_batch.
-    # A burst's messages arrive well under 1 ms apart; every partial batch (the
-    # metrics' re-evaluation ends with one) waits this long, so keep it short.
-    'batch_idle_s': 0.05,
-    'max_batch': 1024,
+    # Ready episodes (target and verdict in) run in chunks of this many; fewer
+    # run at once when a worker would otherwise be idle. A chunk's results are
+    # published when it finishes, while the next chunks run.
+    'chunk_size': 32,
     # How long to look for a distraction node at start-up before running
     # distraction-free, and how long an episode waits for its verdict.
     'distraction_wait_s': 5.0,
@@ -55,20 +57,26 @@ class SimulatorNode(Node):
         self.stop = stop
         self.spec = scenario_spec(self.run.scenario)
         self._distraction_cls = Distraction
+        if self.params['chunk_size'] < 1:
+            raise ValueError('chunk_size: must be at least 1')
         workers = self.params['workers'] or None
         self.simulator = Simulator(self.run.scenario, config=self.run.cell, workers=workers)
-        self.pending = {}          # episode id -> (controller, arrival time)
+        self.pending = {}          # episode id -> (controller, arrival time), not yet running
         self.verdicts = {}         # episode id -> Distraction | None
+        self.running = []          # (episode ids, Submitted) in submission order
+        self.in_flight = set()     # episode ids of the running chunks
         self.done = collections.OrderedDict()
-        self.last_arrival = 0.0
         self.free_logged = False
         self.observations = self.create_publisher(Image, topics.OBSERVATION, qos.EPISODE)
         self.truths = self.create_publisher(PointCloud2, topics.GROUND_TRUTH, qos.EPISODE)
         self.applied = self.create_publisher(DiagnosticArray, topics.APPLIED_DISTRACTION,
                                              qos.EPISODE)
         self.distraction_sub = self.create_subscription(
-            DiagnosticArray, topics.DISTRACTIONS, self.on_distraction, qos.EPISODE)
+            DiagnosticArray, topics.DISTRACTIONS, self.on_distraction, qos.EPISODE, raw=True)
         self.command_sub = None
+        # Triggered from the pool's result thread when a chunk finishes: wakes
+        # the executor so the results go out at once.
+        self.chunk_finished = self.create_guard_condition(lambda: None)
 
     def settle(self, executor):
         """Wait (bounded) for a distraction node, then start taking commands."""
@@ -78,9 +86,9 @@ class SimulatorNode(Node):
         if found:
             self.get_logger().info('distraction node found')
         self.command_sub = self.create_subscription(
-            JointState, topics.CONTROLLER_TARGETS, self.on_command, qos.EPISODE)
+            JointState, topics.CONTROLLER_TARGETS, self.on_command, qos.EPISODE, raw=True)
         self.clean_sub = self.create_subscription(
-            JointState, topics.CLEAN_TARGETS, self.on_clean_command, qos.EPISODE)
+            JointState, topics.CLEAN_TARGETS, self.on_clean_command, qos.EPISODE, raw=True)
         self.get_logger().info(f'ready: {self.run.scenario}, {self.spec.controller_dim} '
                                f'joint targets per episode')
 
@@ -89,15 +97,13 @@ class SimulatorNode(Node):
         try:
             episode_id, controller = convert.joint_state_to_controller(
                 msg, self.spec.controller_dim)
-            if episode_id in self.pending or episode_id in self.done:
+            if episode_id in self.pending or episode_id in self.in_flight \
+                    or episode_id in self.done:
                 raise ValueError(f'duplicate episode id {episode_id}')
         except ValueError as error:
             self.get_logger().warning(f'dropped controller target: {error}')
             return
-        self.last_arrival = time.monotonic()
-        if not self.pending:
-            self.get_logger().debug('first target of a batch')
-        self.pending[episode_id] = (controller, self.last_arrival)
+        self.pending[episode_id] = (controller, time.monotonic())
 
     def on_clean_command(self, msg):
         """Queue a target to run distraction-free (the metrics' re-evaluation)."""
@@ -114,24 +120,12 @@ class SimulatorNode(Node):
         except ValueError as error:
             self.get_logger().warning(f'dropped distraction: {error}')
             return
-        if episode_id not in self.done:
+        if episode_id not in self.done and episode_id not in self.in_flight:
             self.verdicts[episode_id] = distraction
-            self.last_arrival = time.monotonic()
 
-    def ready_batch(self):
-        """
-        Return the episode ids to run now (their verdict is known or not needed).
-
-        A batch runs as soon as an AURORA batch (``aurora.batch_size``
-        episodes) is ready, or once targets and verdicts stop arriving for
-        ``batch_idle_s`` (a smaller batch: the last one, re-evaluations), or
-        at ``max_batch``.
-        """
+    def ready_episodes(self):
+        """Return the pending episode ids whose verdict is known or not needed, in order."""
         now = time.monotonic()
-        quiet = now - self.last_arrival >= self.params['batch_idle_s']
-        full = min(self.run.aurora.batch_size, self.params['max_batch'])
-        if not quiet and len(self.pending) < full:
-            return []
         with_distractions = self.distraction_sub.get_publisher_count() > 0
         if not with_distractions and not self.free_logged:
             self.get_logger().info('no distraction node: running distraction-free')
@@ -146,33 +140,53 @@ class SimulatorNode(Node):
                                           'running it distraction-free')
                 self.verdicts[episode_id] = None
                 ready.append(episode_id)
-        if not quiet and len(ready) < full:
-            return []
-        return ready[:self.params['max_batch']]
+        return ready
 
-    def run_batch(self, episode_ids):
-        """Evaluate the episodes and publish their observations and ground truth."""
-        controllers = np.array([self.pending[e][0] for e in episode_ids])
-        distractions = [self.verdicts.get(e) for e in episode_ids]
-        self.get_logger().debug(f'running {len(episode_ids)} episodes')
-        tick = time.perf_counter()
-        episodes = self.simulator.evaluate(controllers, distractions)
-        sim_s = time.perf_counter() - tick
+    def step(self):
+        """Publish the chunks that finished, then start the episodes that are ready."""
+        self.publish_finished()
+        if not self.pending:
+            return
+        ready = self.ready_episodes()
+        size = self.params['chunk_size']
+        workers = max(self.simulator.workers, 1)
+        while ready and (len(ready) >= size or len(self.running) < workers):
+            self.submit(ready[:size])
+            ready = ready[size:]
+            self.publish_finished()   # without workers a chunk is done when submitted
+
+    def submit(self, episode_ids):
+        """Start a chunk of episodes on the Simulator."""
+        controllers = np.array([self.pending.pop(e)[0] for e in episode_ids])
+        distractions = [self.verdicts.pop(e, None) for e in episode_ids]
+        self.in_flight.update(episode_ids)
+        self.running.append((episode_ids, self.simulator.submit(
+            controllers, distractions, callback=self.chunk_finished.trigger)))
+
+    def publish_finished(self):
+        """Publish the observations and ground truth of every finished chunk."""
+        while self.running and any(chunk.ready() for _, chunk in self.running):
+            index = next(i for i, (_, chunk) in enumerate(self.running) if chunk.ready())
+            episode_ids, chunk = self.running.pop(index)
+            self.publish(episode_ids, chunk.episodes())
+            self.get_logger().debug(f'published a chunk of {len(episode_ids)} episodes '
+                                    f'({chunk.cpu_s:.3f} s of simulation)')
+
+    def publish(self, episode_ids, episodes):
+        """Publish each episode's observation, ground truth and applied distraction."""
+        camera, table = self.params['camera_frame'], self.params['table_frame']
+        encoding = self.params['observation_encoding']
         for episode_id, episode in zip(episode_ids, episodes):
-            self.observations.publish(convert.observation_to_image(
-                episode.observation, episode_id, self.params['camera_frame'],
-                self.params['observation_encoding']))
-            self.truths.publish(convert.ground_truth_to_cloud(
-                episode.ground_truth, episode_id, self.params['table_frame']))
-            self.applied.publish(convert.distraction_to_message(
-                episode.ground_truth.distraction, episode_id, self.params['table_frame']))
-            del self.pending[episode_id]
-            self.verdicts.pop(episode_id, None)
+            truth = episode.ground_truth
+            self.observations.publish(convert.observation_to_image_bytes(
+                episode.observation, episode_id, camera, encoding))
+            self.truths.publish(convert.ground_truth_to_cloud_bytes(truth, episode_id, table))
+            self.applied.publish(convert.distraction_to_message_bytes(
+                truth.distraction, episode_id, table))
+            self.in_flight.discard(episode_id)
             self.done[episode_id] = None
         while len(self.done) > REMEMBERED_EPISODES:
             self.done.popitem(last=False)
-        self.get_logger().debug(f'ran {len(episode_ids)} episodes: simulation {sim_s:.3f} s, '
-                                f'publishing {time.perf_counter() - tick - sim_s:.3f} s')
 
     def close(self):
         """Stop the Simulator's workers."""
@@ -188,11 +202,8 @@ def main(args=None):
         node.settle(executor)
         subscriptions = [node.command_sub, node.clean_sub, node.distraction_sub]
         while not stop:
-            runtime.spin_slice(executor, subscriptions, node.params['batch_idle_s'] / 2)
-            if node.pending:
-                batch = node.ready_batch()
-                if batch:
-                    node.run_batch(batch)
+            runtime.spin_slice(executor, subscriptions)
+            node.step()
     finally:
         node.close()
         runtime.finish(node, executor)
