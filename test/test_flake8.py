@@ -1,13 +1,27 @@
 """ament_flake8 over the package, the tests and setup.py."""
 
-from ament_flake8.main import main_with_errors
+import pathlib
+import subprocess
+import sys
+
 import pytest
 
 PATHS = ['raed_ros', 'test', 'setup.py', 'launch']
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+# flake8 forks a pool of workers; forked from this pytest process after a ROS test
+# has created rclpy objects, a worker can crash in garbage collection and leave the
+# pool hanging. A fresh interpreter has no such state.
+RUN = ('import sys\n'
+       'from ament_flake8.main import main_with_errors\n'
+       'rc, errors = main_with_errors(argv=sys.argv[1:])\n'
+       'print("\\n".join(errors))\n'
+       'sys.exit(rc)\n')
 
 
 @pytest.mark.flake8
 @pytest.mark.linter
 def test_flake8():
-    rc, errors = main_with_errors(argv=PATHS)
-    assert rc == 0, 'Found %d code style errors / warnings:\n' % len(errors) + '\n'.join(errors)
+    result = subprocess.run([sys.executable, '-c', RUN, *PATHS], cwd=ROOT, capture_output=True,
+                            text=True, timeout=600)
+    assert result.returncode == 0, (
+        'ament_flake8 found code style errors / warnings:\n' + result.stdout + result.stderr)

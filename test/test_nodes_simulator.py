@@ -61,18 +61,33 @@ class Client:
 
 
 def simulator(parameters=None, namespace=None):
-    base = {'scenario': SCENARIO, 'stochasticity': 1.0, 'seed': SEED, 'workers': 1}
+    base = {'scenario': SCENARIO, 'stochasticity': 1.0, 'seed': SEED, 'workers': 1,
+            'distraction_wait_s': 60.0}
     base.update(parameters or {})
     return launcher.module_command('simulator_node') + launcher.node_arguments(
         None, base, namespace)
 
 
-def test_graph_episodes_equal_in_process_episodes_and_bad_targets_are_dropped(ros_world):
-    world = ros_world
-    world.launch({'simulator_node': simulator(),
+def launch_cell(world, simulator_parameters=None):
+    """
+    Start a simulator node and a distraction node (p = 1) in ``world``.
+
+    Returns once the simulator has found the distraction node: one that gave up
+    waiting for it (``distraction_wait_s``, 5 s by default, short on a loaded
+    machine) would run distraction-free, which these tests would read as a
+    mismatch; :func:`simulator` therefore waits up to a minute.
+    """
+    world.launch({'simulator_node': simulator(simulator_parameters),
                   'distraction_node': node_command('distraction_node', {
                       'scenario': SCENARIO, 'stochasticity': 1.0, 'seed': SEED})},
                  main='simulator_node')
+    world.spin_until(lambda: world.log_contains('distraction node found'), STARTUP_S,
+                     'the simulator to find the distraction node')
+
+
+def test_graph_episodes_equal_in_process_episodes_and_bad_targets_are_dropped(ros_world):
+    world = ros_world
+    launch_cell(world)
     client = Client(world)
     client.wait_matched(2)
     world.spin_until(lambda: world.log_contains('ready'), STARTUP_S, 'the simulator')
@@ -150,10 +165,7 @@ def test_submitted_chunks_equal_one_evaluation():
 
 def test_results_published_chunk_by_chunk_from_workers_equal_in_process(ros_world):
     world = ros_world
-    world.launch({'simulator_node': simulator({'workers': 2, 'chunk_size': 4}),
-                  'distraction_node': node_command('distraction_node', {
-                      'scenario': SCENARIO, 'stochasticity': 1.0, 'seed': SEED})},
-                 main='simulator_node')
+    launch_cell(world, {'workers': 2, 'chunk_size': 4})
     client = Client(world)
     client.wait_matched(2)
     world.spin_until(lambda: world.log_contains('ready'), STARTUP_S, 'the simulator')
@@ -173,10 +185,7 @@ def test_results_published_chunk_by_chunk_from_workers_equal_in_process(ros_worl
 
 def test_bad_stamps_are_dropped_by_the_distraction_node_and_the_simulator(ros_world):
     world = ros_world
-    world.launch({'simulator_node': simulator(),
-                  'distraction_node': node_command('distraction_node', {
-                      'scenario': SCENARIO, 'stochasticity': 1.0, 'seed': SEED})},
-                 main='simulator_node')
+    launch_cell(world)
     client = Client(world)
     verdicts = []
     client.node.create_subscription(DiagnosticArray, topics.DISTRACTIONS, verdicts.append,
