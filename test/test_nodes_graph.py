@@ -174,4 +174,6 @@ def test_raed_cell_drops_junk_stops_with_a_checkpoint_and_resumes_to_the_same_co
                    'dropped observation: unknown episode id',
                    'dropped observation: duplicate result',
                    'dropped ground truth: ground truth cloud: fields'):
-        assert world.log_contains(reason), reason
+        assert world.log_contains(reason), (
+            f'{reason!r} not logged; what was dropped:\n'
+            + '\n'.join(line for line in world.lines if 'dropped' in line)[-4000:])
