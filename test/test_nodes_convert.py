@@ -126,14 +126,50 @@ def test_distraction_round_trip_is_exact():
             assert decoded == distraction
 
 
+def test_a_batch_of_verdicts_is_one_message_with_an_episode_per_status():
+    from raed_ros.cell import Distraction, draw_distraction
+    verdicts = [(e, draw_distraction('object_arrangement', 0.5, 3, e)) for e in range(40, 60)]
+    assert any(d is None for _, d in verdicts) and any(d is not None for _, d in verdicts)
+    msg = convert.distractions_to_message(verdicts, 'table')
+    assert len(msg.status) == len(verdicts)
+    assert convert.stamp_episode(msg.header.stamp) == 40
+    assert [s.values[0].key for s in msg.status] == ['episode'] * len(verdicts)
+    assert convert.message_to_distractions(msg, Distraction) == verdicts
+    raw = convert.distractions_to_message_bytes(verdicts, 'table')
+    assert convert.message_to_distractions(raw, Distraction) == verdicts
+    with pytest.raises(ValueError, match='one verdict'):
+        convert.message_to_distraction(msg, Distraction)
+    with pytest.raises(ValueError, match='at least one'):
+        convert.distractions_to_message([], 'table')
+
+
+def test_a_single_verdict_without_episode_value_takes_the_stamp():
+    from raed_ros.cell import Distraction, draw_distraction
+    distraction = draw_distraction('air_hockey', 1.0, 5, 7)
+    msg = convert.distraction_to_message(distraction, 7, 'table')
+    del msg.status[0].values[0]                  # the first contract: id in the stamp only
+    assert convert.message_to_distraction(msg, Distraction) == (7, distraction)
+    msg.status.append(msg.status[0])
+    with pytest.raises(ValueError, match="status 0: no 'episode' value"):
+        convert.message_to_distractions(msg, Distraction)
+
+
 def test_bad_distraction_is_refused():
     from raed_ros.cell import Distraction, draw_distraction
     msg = convert.distraction_to_message(draw_distraction('air_hockey', 1.0, 5, 1), 1, 'table')
     msg.status[0].values[2].value = '[1.0'
     with pytest.raises(ValueError, match='unreadable'):
         convert.message_to_distraction(msg, Distraction)
+    for episode, reason in (('-3', 'outside'), ('x1', 'not an integer')):
+        msg = convert.distraction_to_message(None, 1, 'table')
+        msg.status[0].values[0].value = episode
+        with pytest.raises(ValueError, match=reason):
+            convert.message_to_distraction(msg, Distraction)
+    msg.status[0].name = 'other'
+    with pytest.raises(ValueError, match="named 'other'"):
+        convert.message_to_distraction(msg, Distraction)
     msg.status = []
-    with pytest.raises(ValueError, match='one status'):
+    with pytest.raises(ValueError, match='no status'):
         convert.message_to_distraction(msg, Distraction)
 
 

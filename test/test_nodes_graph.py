@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from raed_ros import run_config
 from raed_ros.aurora.recorder import config_document
+from raed_ros.cell import Distraction
 from raed_ros.nodes import cell, convert, launcher, qos, topics
 from sensor_msgs.msg import Image, PointCloud2
 
@@ -111,7 +112,10 @@ class Injector:
         self.node.create_subscription(Image, topics.OBSERVATION, self.on_image, qos.EPISODE)
 
     def on_verdict(self, msg):
-        episode_id = convert.stamp_episode(msg.header.stamp)
+        for episode_id, _ in convert.message_to_distractions(msg, Distraction):
+            self.inject(episode_id)
+
+    def inject(self, episode_id):
         self.episodes += 1
         small = convert.observation_to_image(np.zeros((40, 40)), episode_id, 'camera')
         small.height = 39

@@ -13,6 +13,10 @@ def test_profile_is_written_and_selected_when_nothing_is_configured():
     root = ElementTree.fromstring(pathlib.Path(path).read_text())
     sizes = [int(e.text) for e in root.iter() if e.tag.endswith('segment_size')]
     assert sizes and sizes[0] >= 8 * 2 ** 20     # a batch of results (~2.4 MB) fits
+    # Peers are found within a fraction of a second, not at the 3 s default announcement.
+    (lease,) = [e for e in root.iter() if e.tag.endswith('leaseAnnouncement')]
+    period = {child.tag.rpartition('}')[2]: int(child.text) for child in lease}
+    assert period['sec'] + period['nanosec'] * 1e-9 <= 0.25
 
 
 def test_users_profile_or_other_middleware_is_left_alone():

@@ -26,6 +26,8 @@ class Client:
         self.node = world.node('test_client', namespace)
         self.commands = self.node.create_publisher(JointState, topics.CONTROLLER_TARGETS,
                                                    qos.EPISODE)
+        self.clean_commands = self.node.create_publisher(JointState, topics.CLEAN_TARGETS,
+                                                         qos.EPISODE)
         self.images, self.truths, self.applied = {}, {}, {}
         self.node.create_subscription(Image, topics.OBSERVATION, self._on_image, qos.EPISODE)
         self.node.create_subscription(PointCloud2, topics.GROUND_TRUTH, self._on_truth,
@@ -41,8 +43,8 @@ class Client:
         self.truths.setdefault(episode_id, []).append(truth)
 
     def _on_applied(self, msg):
-        episode_id, distraction = convert.message_to_distraction(msg, Distraction)
-        self.applied.setdefault(episode_id, []).append(distraction)
+        for episode_id, distraction in convert.message_to_distractions(msg, Distraction):
+            self.applied.setdefault(episode_id, []).append(distraction)
 
     def wait_matched(self, subscribers):
         self.world.spin_until(lambda: self.commands.get_subscription_count() >= subscribers,
@@ -123,6 +125,19 @@ def test_graph_episodes_equal_in_process_episodes_and_bad_targets_are_dropped(ro
         assert episode.ground_truth.distraction is not None
         assert np.array_equal(truth.final_positions, episode.ground_truth.final_positions)
         assert np.array_equal(truth.trajectory, episode.ground_truth.trajectory)
+
+    # A clean re-evaluation runs distraction-free and sends back only ground truth.
+    clean_ids = list(range(500, 503))
+    for episode_id, controller in zip(clean_ids, controllers):
+        client.clean_commands.publish(convert.controller_to_joint_state(controller, episode_id))
+    world.spin_until(lambda: all(e in client.truths for e in clean_ids), 60,
+                     'the clean re-evaluation')
+    with Simulator(SCENARIO, workers=1) as sim:
+        clean = sim.evaluate(controllers[:3])
+    for episode_id, episode in zip(clean_ids, clean):
+        assert np.array_equal(client.truths[episode_id][0].final_positions,
+                              episode.ground_truth.final_positions)
+    assert not set(clean_ids) & (set(client.images) | set(client.applied))
     assert world.graphs[0].processes['simulator_node'].poll() is None
 
 
@@ -200,18 +215,20 @@ def test_bad_stamps_are_dropped_by_the_distraction_node_and_the_simulator(ros_wo
     bad.header.stamp.nanosec = 1_500_000_000           # encodes no episode id
     client.commands.publish(bad)
     bad_verdict = convert.distraction_to_message(None, 301, 'table')
-    bad_verdict.header.stamp.sec = -3
+    bad_verdict.status[0].values[0].value = '-3000000000000000000'   # no episode id
     fake_verdicts.publish(bad_verdict)
     ids = client.send(np.full((2, 4), 0.3), first_id=310)
     client.wait_results(ids)
-    for node, text in (('distraction_node', 'dropped controller target'),
-                       ('simulator_node', 'dropped controller target'),
-                       ('simulator_node', 'dropped distraction')):
+    for node, text, reason in (
+            ('distraction_node', 'dropped controller target', 'encodes no episode id'),
+            ('simulator_node', 'dropped controller target', 'encodes no episode id'),
+            ('simulator_node', 'dropped distraction', 'outside')):
         world.spin_until(lambda: any(
-            f'[{node}]' in line and text in line and 'encodes no episode id' in line
+            f'[{node}]' in line and text in line and reason in line
             for line in world.lines), 10, f'{node} to log {text!r}')
-    # Only the good commands got verdicts (plus the test's own fake one).
-    stamps = [(m.header.stamp.sec, m.header.stamp.nanosec) for m in verdicts]
-    assert sorted(s for s in stamps if s[0] >= 0) == [(0, 310), (0, 311)]
+    # Only the good commands got verdicts (besides the test's own fake one).
+    answered = [v.value for m in verdicts for s in m.status for v in s.values
+                if v.key == 'episode']
+    assert sorted(a for a in answered if not a.startswith('-')) == ['310', '311']
     assert world.graphs[0].processes['distraction_node'].poll() is None
     assert world.graphs[0].processes['simulator_node'].poll() is None

@@ -2,8 +2,10 @@
 Messages <-> numpy: the graph's message contract in one module.
 
 Every episode message carries its episode id in ``header.stamp`` (see
-:func:`episode_stamp`), so a command, its distraction, its observation and its
-ground truth are matched exactly, whatever order they arrive in. Decoders raise
+:func:`episode_stamp`), so a command, its observation and its ground truth are
+matched exactly, whatever order they arrive in; distraction verdicts travel a
+batch per message, each with its episode id (:func:`distractions_to_message`).
+Decoders raise
 ``ValueError`` with the reason; nodes log it and drop the message.
 README.md ("Interfaces") describes the same contract for client writers.
 
@@ -14,6 +16,7 @@ delivers).
 """
 
 import array
+import functools
 import json
 import math
 
@@ -28,8 +31,10 @@ NANOSECONDS = 1_000_000_000
 MAX_EPISODE_ID = (2 ** 31) * NANOSECONDS - 1   # builtin_interfaces/Time.sec is int32
 OBSERVATION_ENCODINGS = ('32FC1', 'mono8')
 _BYTES_PER_PIXEL = {'32FC1': 4, 'mono8': 1}
-# Distractions ride on a DiagnosticArray whose single status has this name.
+# Distraction verdicts ride on a DiagnosticArray, one status of this name per
+# episode, whose first value (this key) is the episode id.
 DISTRACTION_STATUS = 'distraction'
+EPISODE_KEY = 'episode'
 NO_DISTRACTION = 'none'
 
 
@@ -51,8 +56,10 @@ def stamp_episode(stamp):
 
 
 def _wire_stamp(episode_id):
-    stamp = episode_stamp(episode_id)
-    return stamp.sec, stamp.nanosec
+    episode_id = int(episode_id)
+    if not 0 <= episode_id <= MAX_EPISODE_ID:
+        raise ValueError(f'episode id {episode_id} outside [0, {MAX_EPISODE_ID}]')
+    return divmod(episode_id, NANOSECONDS)
 
 
 def message_episode(msg, msg_type=JointState):
@@ -227,55 +234,116 @@ def image_to_observation(msg):
     return stamp_episode(msg.header.stamp), observation
 
 
-# --- distraction <-> diagnostic_msgs/DiagnosticArray --------------------------------
+# --- distractions <-> diagnostic_msgs/DiagnosticArray -------------------------------
 
-def distraction_to_message(distraction, episode_id, frame_id):
+def distractions_to_message(verdicts, frame_id):
     """
-    Encode an episode's distraction verdict, ``None`` meaning no distraction.
+    Encode the distraction verdicts of several episodes as one DiagnosticArray.
 
-    One status named ``distraction``: ``message`` is the kind (``none``,
-    ``force``, ``puck``), ``values`` the fields of ``Distraction.to_dict()`` as
-    JSON (floats round-trip exactly).
+    ``verdicts`` is ``[(episode_id, Distraction or None)]`` (None: no
+    distraction). One status per episode, named ``distraction``: ``message``
+    is the kind (``none``, ``force``, ``puck``), ``values`` start with
+    ``episode`` (the id in decimal), then the fields of
+    ``Distraction.to_dict()`` as JSON (floats round-trip exactly).
+    ``header.stamp`` is the first episode's stamp. One message per batch
+    rather than per episode: the graph's cost is per message.
     """
-    message, values = _distraction_values(distraction)
+    stamp, statuses = _distraction_statuses(verdicts)
     msg = DiagnosticArray()
-    msg.header.stamp = episode_stamp(episode_id)
+    msg.header.stamp = Time(sec=stamp[0], nanosec=stamp[1])
     msg.header.frame_id = frame_id
-    status = DiagnosticStatus(level=DiagnosticStatus.OK, name=DISTRACTION_STATUS,
-                              message=message)
-    status.values = [KeyValue(key=k, value=v) for k, v in values]
-    msg.status = [status]
+    for _, _, message, _, values in statuses:
+        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=DISTRACTION_STATUS,
+                                  message=message)
+        status.values = [KeyValue(key=k, value=v) for k, v in values]
+        msg.status.append(status)
     return msg
 
 
-def _distraction_values(distraction):
-    fields = {} if distraction is None else distraction.to_dict()
-    return (fields.get('kind', NO_DISTRACTION),
-            [(k, json.dumps(v)) for k, v in fields.items()])
+def distractions_to_message_bytes(verdicts, frame_id):
+    """Return :func:`distractions_to_message` serialized (what the nodes publish)."""
+    stamp, statuses = _distraction_statuses(verdicts)
+    return wire.diagnostic_array(stamp, frame_id, statuses)
+
+
+def _distraction_statuses(verdicts):
+    verdicts = list(verdicts)
+    if not verdicts:
+        raise ValueError('verdicts: expected at least one (episode id, distraction)')
+    statuses = []
+    for episode_id, distraction in verdicts:
+        fields = {} if distraction is None else distraction.to_dict()
+        values = [(EPISODE_KEY, str(int(episode_id)))]
+        values += [(k, json.dumps(v)) for k, v in fields.items()]
+        statuses.append((DiagnosticStatus.OK[0], DISTRACTION_STATUS,
+                         fields.get('kind', NO_DISTRACTION), '', values))
+    return _wire_stamp(verdicts[0][0]), statuses
+
+
+def distraction_to_message(distraction, episode_id, frame_id):
+    """Encode one episode's verdict (:func:`distractions_to_message` of one)."""
+    return distractions_to_message([(episode_id, distraction)], frame_id)
 
 
 def distraction_to_message_bytes(distraction, episode_id, frame_id):
-    """Return :func:`distraction_to_message` serialized (what the nodes publish)."""
-    message, values = _distraction_values(distraction)
-    return wire.diagnostic_array(_wire_stamp(episode_id), frame_id, [
-        (DiagnosticStatus.OK[0], DISTRACTION_STATUS, message, '', values)])
+    """Return :func:`distraction_to_message` serialized."""
+    return distractions_to_message_bytes([(episode_id, distraction)], frame_id)
+
+
+def message_to_distractions(msg, distraction_cls):
+    """
+    Decode verdicts (typed or serialized); return ``[(episode_id, Distraction or None)]``.
+
+    A status without an ``episode`` value takes the header's stamp, which is
+    only unambiguous in an array of one status (as the first message contract
+    had it). Any bad status makes the whole message bad (``ValueError``).
+    """
+    if isinstance(msg, (bytes, bytearray, memoryview)):
+        msg = wire.read_diagnostic_array(msg)
+    if not msg.status:
+        raise ValueError('no status in the distraction message')
+    verdicts = []
+    for index, status in enumerate(msg.status):
+        if status.name != DISTRACTION_STATUS:
+            raise ValueError(f'status {index}: named {status.name!r}, expected '
+                             f'{DISTRACTION_STATUS!r}')
+        fields = {kv.key: kv.value for kv in status.values}
+        episode_text = fields.pop(EPISODE_KEY, None)
+        if episode_text is not None:
+            episode_id = _episode_value(episode_text, index)
+        elif len(msg.status) == 1:
+            episode_id = stamp_episode(msg.header.stamp)
+        else:
+            raise ValueError(f'status {index}: no {EPISODE_KEY!r} value')
+        verdicts.append((episode_id, _status_distraction(status.message, fields,
+                                                         distraction_cls, index)))
+    return verdicts
 
 
 def message_to_distraction(msg, distraction_cls):
-    """Decode a verdict (typed or serialized); return ``(episode_id, Distraction or None)``."""
-    if isinstance(msg, (bytes, bytearray, memoryview)):
-        msg = wire.read_diagnostic_array(msg)
-    if len(msg.status) != 1 or msg.status[0].name != DISTRACTION_STATUS:
-        raise ValueError(f'expected one status named {DISTRACTION_STATUS!r}')
-    status = msg.status[0]
-    episode_id = stamp_episode(msg.header.stamp)
-    if status.message == NO_DISTRACTION:
-        return episode_id, None
+    """Decode a message of exactly one verdict; return ``(episode_id, Distraction or None)``."""
+    verdicts = message_to_distractions(msg, distraction_cls)
+    if len(verdicts) != 1:
+        raise ValueError(f'expected one verdict, got {len(verdicts)}')
+    return verdicts[0]
+
+
+def _episode_value(text, index):
     try:
-        fields = {kv.key: json.loads(kv.value) for kv in status.values}
-        return episode_id, distraction_cls.from_dict(fields)
-    except (json.JSONDecodeError, TypeError, KeyError) as error:
-        raise ValueError(f'distraction fields unreadable: {error}') from error
+        episode_id = int(text)
+    except ValueError:
+        raise ValueError(f'status {index}: episode {text!r} is not an integer') from None
+    episode_stamp(episode_id)   # raises when out of range
+    return episode_id
+
+
+def _status_distraction(message, fields, distraction_cls, index):
+    if message == NO_DISTRACTION:
+        return None
+    try:
+        return distraction_cls.from_dict({k: json.loads(v) for k, v in fields.items()})
+    except (json.JSONDecodeError, TypeError, KeyError, ValueError) as error:
+        raise ValueError(f'status {index}: distraction fields unreadable: {error}') from error
 
 
 # --- ground truth <-> sensor_msgs/PointCloud2 ------------------------------------------
@@ -298,7 +366,7 @@ def ground_truth_to_cloud(ground_truth, episode_id, frame_id):
     Fields ``x``, ``y`` (float64, exact), ``object`` (int32) and ``moved``
     (uint8): first one row per object of interest (``object`` = its index,
     ``moved`` = 1 if it moved), then the trajectory samples (``object`` = -1).
-    The distraction applied travels separately (:func:`distraction_to_message`).
+    The distraction applied travels separately (:func:`distractions_to_message`).
     """
     rows = _ground_truth_rows(ground_truth)
     msg = PointCloud2()
@@ -326,14 +394,24 @@ def _ground_truth_rows(ground_truth):
     trajectory = np.zeros((0, 2)) if ground_truth.trajectory is None else np.asarray(
         ground_truth.trajectory, dtype=np.float64).reshape(-1, 2)
     objects = len(positions)
-    rows = np.zeros(objects + len(trajectory), dtype=GROUND_TRUTH_DTYPE)
+    # A copy of the template's bytes: ndarray.copy() of a dtype with padding
+    # may leave the padding uninitialised, and the padding goes on the wire.
+    rows = np.frombuffer(bytearray(_rows_template(objects, len(trajectory))),
+                         dtype=GROUND_TRUTH_DTYPE)
     xy = _xy(rows)
     xy[:objects] = positions
     xy[objects:] = trajectory
-    rows['object'][:objects] = np.arange(objects)
-    rows['object'][objects:] = TRAJECTORY_ROW
     rows['moved'][:objects] = np.asarray(ground_truth.moved, dtype=bool)
     return rows
+
+
+@functools.lru_cache(maxsize=16)
+def _rows_template(objects, samples):
+    """Return the bytes of ground-truth rows with only the ``object`` column filled in."""
+    rows = np.zeros(objects + samples, dtype=GROUND_TRUTH_DTYPE)
+    rows['object'][:objects] = np.arange(objects)
+    rows['object'][objects:] = TRAJECTORY_ROW
+    return rows.tobytes()
 
 
 def ground_truth_to_cloud_bytes(ground_truth, episode_id, frame_id):
@@ -361,17 +439,19 @@ def cloud_to_ground_truth(msg, ground_truth_cls, distraction=None):
     if len(msg.data) != msg.point_step * msg.width * msg.height:
         raise ValueError('ground truth cloud: data size does not match its points')
     rows = np.frombuffer(msg.data, dtype=GROUND_TRUTH_DTYPE)
-    index = rows['object']
-    is_object = index >= 0
-    objects = index[is_object]
-    if not len(objects) or objects.tolist() != list(range(len(objects))):
+    # Plain lists: a cloud has a handful of objects and ~100 samples, too few
+    # for numpy's per-call overhead to pay (this runs for every episode).
+    index = rows['object'].tolist()
+    objects = next((i for i, value in enumerate(index) if value < 0), len(index))
+    if not objects or index[:objects] != list(range(objects)):
         raise ValueError('ground truth cloud: object rows missing or out of order')
+    if index[objects:].count(TRAJECTORY_ROW) != len(index) - objects:
+        raise ValueError(f'ground truth cloud: a row after the objects is not a trajectory '
+                         f'sample (object = {TRAJECTORY_ROW})')
     xy = _xy(rows)
-    is_sample = index == TRAJECTORY_ROW
-    trajectory = xy[is_sample] if is_sample.any() else None
-    truth = ground_truth_cls(final_positions=xy[is_object], trajectory=trajectory,
-                             moved=rows['moved'][is_object].astype(bool),
-                             distraction=distraction)
+    trajectory = xy[objects:].copy() if len(rows) > objects else None
+    truth = ground_truth_cls(final_positions=xy[:objects].copy(), trajectory=trajectory,
+                             moved=rows['moved'][:objects] != 0, distraction=distraction)
     return stamp_episode(msg.header.stamp), truth
 
 

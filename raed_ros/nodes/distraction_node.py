@@ -5,9 +5,11 @@ For every controller target it sees, it draws the episode's distraction with
 :func:`raed_ros.cell.draw_distraction` keyed by (seed, episode id), exactly as
 the in-process runner does, and publishes the verdict (also "none") so the
 simulator knows what to apply. With probability ``stochasticity`` (the
-environment stochasticity) an episode gets a DI. It reads only the stamp of
-each (serialized) command and publishes serialized verdicts
-(:mod:`raed_ros.nodes.wire`).
+environment stochasticity) an episode gets a DI. The commands of a batch
+arrive as a burst: it answers them a few dozen per message (one status per
+episode), since each message costs more than its content.
+It reads only the stamp of each (serialized) command and publishes
+serialized verdicts (:mod:`raed_ros.nodes.wire`).
 """
 
 import sys
@@ -18,6 +20,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
 NODE_PARAMETERS = {'table_frame': 'table'}
+# Verdicts per message at most: the simulator starts an episode once its
+# verdict is in, so the first ones of a burst go out before the whole batch
+# is drawn (the simulator node's chunk_size).
+VERDICTS_PER_MESSAGE = 32
 
 
 class DistractionNode(Node):
@@ -34,20 +40,28 @@ class DistractionNode(Node):
         self.verdicts = self.create_publisher(DiagnosticArray, topics.DISTRACTIONS, qos.EPISODE)
         self.commands = self.create_subscription(JointState, topics.CONTROLLER_TARGETS,
                                                  self.on_command, qos.EPISODE, raw=True)
+        self.outbox = []           # (episode id, Distraction | None) not yet published
         self.get_logger().info(f'{self.run.scenario}: stochasticity {self.run.stochasticity}, '
                                f'seed {self.run.seed}')
 
     def on_command(self, msg):
-        """Publish the distraction verdict of the commanded episode."""
+        """Draw the distraction verdict of the commanded episode (sent by :meth:`flush`)."""
         try:
             episode_id = convert.message_episode(msg, JointState)
         except ValueError as error:
             self.get_logger().warning(f'dropped controller target: {error}')
             return
-        distraction = self._draw(self.run.scenario, self.run.stochasticity, self.run.seed,
-                                 episode_id)
-        self.verdicts.publish(convert.distraction_to_message_bytes(
-            distraction, episode_id, self.params['table_frame']))
+        self.outbox.append((episode_id, self._draw(
+            self.run.scenario, self.run.stochasticity, self.run.seed, episode_id)))
+        if len(self.outbox) >= VERDICTS_PER_MESSAGE:
+            self.flush()
+
+    def flush(self):
+        """Publish the verdicts drawn since the last flush as one message."""
+        if self.outbox:
+            self.verdicts.publish(convert.distractions_to_message_bytes(
+                self.outbox, self.params['table_frame']))
+            self.outbox = []
 
 
 def main(args=None):
@@ -58,6 +72,7 @@ def main(args=None):
     try:
         while not stop:
             runtime.spin_slice(executor, [node.commands])
+            node.flush()
     finally:
         runtime.finish(node, executor)
     return 0

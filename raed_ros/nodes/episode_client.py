@@ -2,8 +2,9 @@
 The AURORA node's side of the episode topics: send a batch, gather its results.
 
 :class:`EpisodeClient` publishes one JointState per controller and collects the
-observation Image, ground-truth PointCloud2 and applied distraction of each
-episode by stamp, decoding each result as it arrives. Messages travel
+observation Image, ground-truth PointCloud2 and applied distraction (a chunk's
+worth per message) of each episode by its id, decoding each result as it
+arrives; a clean re-evaluation only gets ground truth back. Messages travel
 serialized (:mod:`raed_ros.nodes.wire`). A result for an episode not
 outstanding, or a second result for one, is logged and dropped. Episodes
 still missing after ``result_timeout_s`` are sent again (up to
@@ -51,8 +52,9 @@ class EpisodeClient:
                                                 self.on_applied, qos.EPISODE, raw=True)
         self.subscriptions = (self.images, self.truths, self.applied)
         self.outstanding = set()
-        self.completed = 0
+        self.completed = set()
         self.observations, self.ground_truths, self.distractions = {}, {}, {}
+        self.required = (self.observations, self.ground_truths, self.distractions)
 
     def wait_for_graph(self):
         """Wait (bounded by ``graph_wait_s``) until simulator and peers are matched."""
@@ -89,15 +91,20 @@ class EpisodeClient:
         self._count(episode_id)
 
     def on_applied(self, msg):
-        """Keep the distraction an outstanding episode ran with; drop anything else."""
+        """Keep the distractions outstanding episodes ran with; drop anything else."""
         try:
-            episode_id, distraction = convert.message_to_distraction(msg, self._distraction_cls)
-            self._check(episode_id, self.distractions)
+            verdicts = convert.message_to_distractions(msg, self._distraction_cls)
         except ValueError as error:
             self.node.get_logger().warning(f'dropped applied distraction: {error}')
             return
-        self.distractions[episode_id] = distraction
-        self._count(episode_id)
+        for episode_id, distraction in verdicts:
+            try:
+                self._check(episode_id, self.distractions)
+            except ValueError as error:
+                self.node.get_logger().warning(f'dropped applied distraction: {error}')
+                continue
+            self.distractions[episode_id] = distraction
+            self._count(episode_id)
 
     def _check(self, episode_id, received):
         if episode_id not in self.outstanding:
@@ -106,30 +113,32 @@ class EpisodeClient:
             raise ValueError(f'duplicate result for episode id {episode_id}')
 
     def _has_result(self, episode_id):
-        return (episode_id in self.observations and episode_id in self.ground_truths
-                and episode_id in self.distractions)
+        return all(episode_id in received for received in self.required)
 
     def _count(self, episode_id):
         if self._has_result(episode_id):
-            self.completed += 1
+            self.completed.add(episode_id)
 
     def _complete(self):
-        return self.completed == len(self.outstanding)
+        return len(self.completed) == len(self.outstanding)
 
     def evaluate(self, episode_ids, controllers, clean=False):
         """
         Run the episodes through the graph; return ``(ids, observations, truths)``.
 
-        Only complete results (observation and ground truth) are returned, in
-        the order of ``episode_ids``; a stop request returns what has arrived.
-        ``clean``: send them on ``clean_targets`` (run distraction-free).
+        Only complete results are returned, in the order of ``episode_ids``; a
+        stop request returns what has arrived. ``clean``: send them on
+        ``clean_targets`` (run distraction-free); only their ground truth comes
+        back (observations None).
         """
         publisher = self.clean_commands if clean else self.commands
         stop = self.stop
         episode_ids = [int(e) for e in episode_ids]
         self.outstanding = set(episode_ids)
-        self.completed = 0
+        self.completed = set()
         self.observations, self.ground_truths, self.distractions = {}, {}, {}
+        self.required = ((self.ground_truths,) if clean else
+                         (self.observations, self.ground_truths, self.distractions))
         todo = list(zip(episode_ids, controllers))
         for attempt in range(self.params['max_resends'] + 1):
             for episode_id, controller in todo:
@@ -145,11 +154,13 @@ class EpisodeClient:
                 + ('; sending them again' if attempt < self.params['max_resends'] else ''))
         done = [e for e in episode_ids if self._has_result(e)]
         self.node.get_logger().debug(f'{len(done)} results in')
-        result = (done, [self.observations[e] for e in done],
-                  [dataclasses.replace(self.ground_truths[e], distraction=self.distractions[e])
+        result = (done, [self.observations.get(e) for e in done],
+                  [dataclasses.replace(self.ground_truths[e],
+                                       distraction=self.distractions.get(e))
                    for e in done])
-        self.outstanding, self.completed = set(), 0
+        self.outstanding, self.completed = set(), set()
         self.observations, self.ground_truths, self.distractions = {}, {}, {}
+        self.required = (self.observations, self.ground_truths, self.distractions)
         return result
 
     def clean_evaluate(self, controllers):

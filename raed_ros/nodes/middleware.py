@@ -7,6 +7,12 @@ segment; the dropped samples are recovered only at the writer's next
 heartbeat, about a second later, which cost the graph ~1 s per iteration here.
 Each node therefore starts with the profile below (32 MB shared memory, 8 MB
 UDP buffers) unless the user set a Fast DDS profile file of their own.
+
+With these transports a new participant was often discovered only at a peer's
+next periodic announcement (every 3 s by default): measured here, a node
+waited 0.06-2.9 s (mostly ~2.5 s) for its peers' endpoints, and a graph's
+start-up with it. The profile announces every 100 ms instead (0.15-0.21 s
+measured); a few hundred bytes per participant and announcement.
 """
 
 import hashlib
@@ -38,6 +44,14 @@ PROFILE = """<?xml version="1.0" encoding="UTF-8" ?>
         <transport_id>raed_udp</transport_id>
       </userTransports>
       <useBuiltinTransports>false</useBuiltinTransports>
+      <builtin>
+        <discovery_config>
+          <leaseAnnouncement>
+            <sec>0</sec>
+            <nanosec>100000000</nanosec>
+          </leaseAnnouncement>
+        </discovery_config>
+      </builtin>
     </rtps>
   </participant>
 </profiles>

@@ -66,6 +66,7 @@ class SimulatorNode(Node):
         self.running = []          # (episode ids, Submitted) in submission order
         self.in_flight = set()     # episode ids of the running chunks
         self.done = collections.OrderedDict()
+        self.clean = set()         # ids of clean_targets episodes: only ground truth goes out
         self.free_logged = False
         self.observations = self.create_publisher(Image, topics.OBSERVATION, qos.EPISODE)
         self.truths = self.create_publisher(PointCloud2, topics.GROUND_TRUTH, qos.EPISODE)
@@ -110,18 +111,20 @@ class SimulatorNode(Node):
         before = len(self.pending)
         self.on_command(msg)
         if len(self.pending) > before:
-            self.verdicts[next(reversed(self.pending))] = None
+            episode_id = next(reversed(self.pending))
+            self.verdicts[episode_id] = None
+            self.clean.add(episode_id)
 
     def on_distraction(self, msg):
-        """Remember an episode's distraction verdict."""
+        """Remember the distraction verdicts of a message's episodes."""
         try:
-            episode_id, distraction = convert.message_to_distraction(
-                msg, self._distraction_cls)
+            verdicts = convert.message_to_distractions(msg, self._distraction_cls)
         except ValueError as error:
             self.get_logger().warning(f'dropped distraction: {error}')
             return
-        if episode_id not in self.done and episode_id not in self.in_flight:
-            self.verdicts[episode_id] = distraction
+        for episode_id, distraction in verdicts:
+            if episode_id not in self.done and episode_id not in self.in_flight:
+                self.verdicts[episode_id] = distraction
 
     def ready_episodes(self):
         """Return the pending episode ids whose verdict is known or not needed, in order."""
@@ -173,18 +176,28 @@ class SimulatorNode(Node):
                                     f'({chunk.cpu_s:.3f} s of simulation)')
 
     def publish(self, episode_ids, episodes):
-        """Publish each episode's observation, ground truth and applied distraction."""
+        """
+        Publish each episode's observation and ground truth, and the chunk's distractions.
+
+        The distractions applied go out as one message per chunk. A clean
+        re-evaluation (``clean_targets``) only needs its ground truth.
+        """
         camera, table = self.params['camera_frame'], self.params['table_frame']
         encoding = self.params['observation_encoding']
+        applied = []
         for episode_id, episode in zip(episode_ids, episodes):
             truth = episode.ground_truth
-            self.observations.publish(convert.observation_to_image_bytes(
-                episode.observation, episode_id, camera, encoding))
+            if episode_id in self.clean:
+                self.clean.discard(episode_id)
+            else:
+                self.observations.publish(convert.observation_to_image_bytes(
+                    episode.observation, episode_id, camera, encoding))
+                applied.append((episode_id, truth.distraction))
             self.truths.publish(convert.ground_truth_to_cloud_bytes(truth, episode_id, table))
-            self.applied.publish(convert.distraction_to_message_bytes(
-                truth.distraction, episode_id, table))
             self.in_flight.discard(episode_id)
             self.done[episode_id] = None
+        if applied:
+            self.applied.publish(convert.distractions_to_message_bytes(applied, table))
         while len(self.done) > REMEMBERED_EPISODES:
             self.done.popitem(last=False)
 

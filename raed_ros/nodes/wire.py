@@ -139,6 +139,30 @@ def _sequence(data, position, item_size):
     return memoryview(data)[position:end], end
 
 
+# Constant parts seen before (joint names, point fields): their bytes -> parsed
+# value. A stream of one node's messages repeats the same few, so matching the
+# bytes replaces parsing them field by field. Bounded: foreign senders cannot grow it.
+_NAME_BLOCKS, _FIELD_BLOCKS = {}, {}
+_KNOWN_BLOCKS_MAX = 16
+
+
+def _known_block(data, position, known, read):
+    """
+    Return ``read(data, position)`` (a hashable value, position after) for a 4-aligned part.
+
+    Such a part reads the same wherever it starts on a 4-byte boundary (only
+    4-byte and smaller fields), so its bytes identify its value.
+    """
+    position += -position % 4
+    for block, (value, size) in known.items():
+        if data.startswith(block, position):
+            return value, position + size
+    value, end = read(data, position)
+    if len(known) < _KNOWN_BLOCKS_MAX:
+        known[bytes(data[position:end])] = (value, end - position)
+    return value, end
+
+
 def _parse(data, msg_type, read):
     """Read ``data`` with ``read(data)``; other encapsulations go to rclpy."""
     if not isinstance(data, bytes):
@@ -165,13 +189,43 @@ def joint_state(stamp, names, positions):
 
     ``stamp`` is ``(sec, nanosec)``; frame_id, velocity and effort stay empty.
     """
+    names = tuple(names)
+    if not names:
+        writer = _Writer()
+        writer.header(stamp, '')
+        writer.block(_names_block(names))
+        writer.u32(0)   # position
+        writer.u32(0)   # velocity
+        writer.u32(0)   # effort
+        return writer.result()
+    # The positions start 8-aligned and fill whole 8-byte words, so the two
+    # empty sequences after them need no padding.
+    return b''.join((_HEADER, _STAMP.pack(*stamp), _joint_state_fields(names), positions,
+                     _EMPTY_SEQUENCES))
+
+
+_EMPTY_SEQUENCES = bytes(8)   # velocity and effort: two zero counts
+
+
+@functools.lru_cache(maxsize=16)
+def _joint_state_fields(names):
+    """Return the bytes between a JointState's stamp and its positions."""
     writer = _Writer()
-    writer.header(stamp, '')
-    writer.block(_names_block(tuple(names)))
-    writer.sequence(positions, 8, len(names))
-    writer.u32(0)   # velocity
-    writer.u32(0)   # effort
-    return writer.result()
+    writer.header((0, 0), '')
+    writer.block(_names_block(names))
+    writer.u32(len(names))
+    writer.align(8)
+    return _after_stamp(writer)
+
+
+def _after_stamp(writer):
+    """
+    Return what ``writer`` holds after the header's stamp.
+
+    The stamp (8 bytes) sits at a fixed, aligned place, so the fields after it
+    serialize the same for every stamp and can be written once.
+    """
+    return bytes(writer.buffer[_ORIGIN + _STAMP.size:])
 
 
 @functools.lru_cache(maxsize=16)
@@ -185,17 +239,23 @@ def _names_block(names):
 
 def _read_joint_state(data):
     header, position = _header(data)
-    count, position = _u32(data, position)
-    names = []
-    for _ in range(count):
-        name, position = _string(data, position)
-        names.append(name)
+    names, position = _known_block(data, position, _NAME_BLOCKS, _read_names)
+    names = list(names)
     sequences = []
     for _ in range(3):
         values, position = _sequence(data, position, 8)
         sequences.append(values.cast('d'))
     return types.SimpleNamespace(header=header, name=names, position=sequences[0],
                                  velocity=sequences[1], effort=sequences[2])
+
+
+def _read_names(data, position):
+    count, position = _u32(data, position)
+    names = []
+    for _ in range(count):
+        name, position = _string(data, position)
+        names.append(name)
+    return tuple(names), position
 
 
 def read_joint_state(data):
@@ -215,15 +275,22 @@ def read_header(data, msg_type):
 
 def image(stamp, frame_id, height, width, encoding, is_bigendian, step, data):
     """Serialize an Image; ``data`` is the pixel bytes."""
+    return b''.join((_HEADER, _STAMP.pack(*stamp), _image_fields(
+        frame_id, height, width, encoding, is_bigendian, step, len(data)), data))
+
+
+@functools.lru_cache(maxsize=64)
+def _image_fields(frame_id, height, width, encoding, is_bigendian, step, size):
+    """Return the bytes between an Image's stamp and its pixels."""
     writer = _Writer()
-    writer.header(stamp, frame_id)
+    writer.header((0, 0), frame_id)
     writer.u32(height)
     writer.u32(width)
     writer.string(encoding)
     writer.u8(is_bigendian)
     writer.u32(step)
-    writer.sequence(data, 1, len(data))
-    return writer.result()
+    writer.u32(size)   # the pixels' count; bytes need no alignment
+    return _after_stamp(writer)
 
 
 def _read_image(data):
@@ -250,17 +317,25 @@ def read_image(data):
 def point_cloud(stamp, frame_id, height, width, fields, is_bigendian, point_step, row_step,
                 data, is_dense):
     """Serialize a PointCloud2; ``fields`` is ``[(name, offset, datatype, count)]``."""
+    return b''.join((_HEADER, _STAMP.pack(*stamp), _point_cloud_fields(
+        frame_id, height, width, tuple(fields), bool(is_bigendian), point_step, row_step,
+        len(data)), data, b'\x01' if is_dense else b'\x00'))
+
+
+@functools.lru_cache(maxsize=64)
+def _point_cloud_fields(frame_id, height, width, fields, is_bigendian, point_step, row_step,
+                        size):
+    """Return the bytes between a PointCloud2's stamp and its data."""
     writer = _Writer()
-    writer.header(stamp, frame_id)
+    writer.header((0, 0), frame_id)
     writer.u32(height)
     writer.u32(width)
-    writer.block(_fields_block(tuple(fields)))
-    writer.u8(bool(is_bigendian))
+    writer.block(_fields_block(fields))
+    writer.u8(is_bigendian)
     writer.u32(point_step)
     writer.u32(row_step)
-    writer.sequence(data, 1, len(data))
-    writer.u8(bool(is_dense))
-    return writer.result()
+    writer.u32(size)   # the data's count; bytes need no alignment
+    return _after_stamp(writer)
 
 
 @functools.lru_cache(maxsize=16)
@@ -278,17 +353,10 @@ def _fields_block(fields):
 def _read_point_cloud(data):
     header, position = _header(data)
     position += -position % 4
-    height, width, count = struct.unpack_from('<III', data, position)
-    position += 12
-    fields = []
-    for _ in range(count):
-        name, position = _string(data, position)
-        position += -position % 4
-        offset = _U32.unpack_from(data, position)[0]
-        datatype = data[position + 4]
-        field_count, position = _u32(data, position + 5)
-        fields.append(types.SimpleNamespace(name=name, offset=offset, datatype=datatype,
-                                            count=field_count))
+    height, width = _U32_PAIR.unpack_from(data, position)
+    fields, position = _known_block(data, position + 8, _FIELD_BLOCKS, _read_fields)
+    fields = [types.SimpleNamespace(name=n, offset=o, datatype=t, count=c)
+              for n, o, t, c in fields]
     is_bigendian = bool(data[position])
     position += 1
     position += -position % 4
@@ -297,6 +365,19 @@ def _read_point_cloud(data):
     return types.SimpleNamespace(header=header, height=height, width=width, fields=fields,
                                  is_bigendian=is_bigendian, point_step=point_step,
                                  row_step=row_step, data=points, is_dense=bool(data[position]))
+
+
+def _read_fields(data, position):
+    count, position = _u32(data, position)
+    fields = []
+    for _ in range(count):
+        name, position = _string(data, position)
+        position += -position % 4
+        offset = _U32.unpack_from(data, position)[0]
+        datatype = data[position + 4]
+        field_count, position = _u32(data, position + 5)
+        fields.append((name, offset, datatype, field_count))
+    return tuple(fields), position
 
 
 def read_point_cloud(data):
