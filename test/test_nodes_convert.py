@@ -211,3 +211,23 @@ def test_ground_truth_with_a_foreign_layout_is_refused():
     msg.width += 1
     with pytest.raises(ValueError, match='data size'):
         convert.cloud_to_ground_truth(msg, GroundTruth)
+
+
+def test_ground_truth_rows_out_of_order_are_refused():
+    from raed_ros.cell import GroundTruth, run_episode
+    truth = run_episode('object_arrangement', np.full(8, 0.3)).ground_truth
+    good = convert.ground_truth_to_cloud(truth, 5, 'table')
+    for index, value, reason in ((0, 1, 'out of order'), (0, -1, 'missing'),
+                                 (1, -1, 'not a trajectory sample')):
+        rows = np.frombuffer(bytes(good.data), dtype=convert.GROUND_TRUTH_DTYPE).copy()
+        if index == 1:   # a trajectory row before an object row
+            rows = np.zeros(3, dtype=convert.GROUND_TRUTH_DTYPE)
+            rows['object'] = [0, -1, 1]
+        else:
+            rows['object'][index] = value
+        msg = convert.ground_truth_to_cloud(truth, 5, 'table')
+        msg.width = len(rows)
+        msg.row_step = msg.point_step * len(rows)
+        msg.data = rows.tobytes()
+        with pytest.raises(ValueError, match=reason):
+            convert.cloud_to_ground_truth(msg, GroundTruth)

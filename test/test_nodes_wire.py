@@ -38,6 +38,17 @@ def test_joint_state_bytes_are_the_typed_message(dim):
         assert convert.message_episode(raw) == episode_id
 
 
+def test_joint_state_writer_handles_any_names_and_no_names():
+    for names in ([], ['a'], ['a', 'bc'], ['stage_1/joint_1'] * 3):
+        positions = np.arange(len(names), dtype='<f8')
+        typed = JointState(name=names, position=positions.tolist())
+        typed.header.stamp = convert.episode_stamp(5)
+        raw = wire.joint_state((0, 5), names, positions.tobytes())
+        assert deserialize_message(raw, JointState) == typed
+        read = wire.read_joint_state(raw)
+        assert read.name == names and list(read.position) == positions.tolist()
+
+
 def test_joint_state_from_another_client_decodes_like_the_typed_one():
     msg = JointState()
     msg.header.stamp = convert.episode_stamp(42)

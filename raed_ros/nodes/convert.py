@@ -42,10 +42,8 @@ NO_DISTRACTION = 'none'
 
 def episode_stamp(episode_id):
     """Return the stamp of an episode: ``episode_id`` nanoseconds after time zero."""
-    episode_id = int(episode_id)
-    if not 0 <= episode_id <= MAX_EPISODE_ID:
-        raise ValueError(f'episode id {episode_id} outside [0, {MAX_EPISODE_ID}]')
-    return Time(sec=episode_id // NANOSECONDS, nanosec=episode_id % NANOSECONDS)
+    sec, nanosec = _wire_stamp(episode_id)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def stamp_episode(stamp):
@@ -56,6 +54,7 @@ def stamp_episode(stamp):
 
 
 def _wire_stamp(episode_id):
+    """Return ``(sec, nanosec)`` of an episode's stamp; ValueError outside the stamp's range."""
     episode_id = int(episode_id)
     if not 0 <= episode_id <= MAX_EPISODE_ID:
         raise ValueError(f'episode id {episode_id} outside [0, {MAX_EPISODE_ID}]')
@@ -333,7 +332,7 @@ def _episode_value(text, index):
         episode_id = int(text)
     except ValueError:
         raise ValueError(f'status {index}: episode {text!r} is not an integer') from None
-    episode_stamp(episode_id)   # raises when out of range
+    _wire_stamp(episode_id)   # raises when out of range
     return episode_id
 
 

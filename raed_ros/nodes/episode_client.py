@@ -51,10 +51,15 @@ class EpisodeClient:
         self.applied = node.create_subscription(DiagnosticArray, topics.APPLIED_DISTRACTION,
                                                 self.on_applied, qos.EPISODE, raw=True)
         self.subscriptions = (self.images, self.truths, self.applied)
-        self.outstanding = set()
+        self._expect(())
+
+    def _expect(self, episode_ids, clean=False):
+        """Start collecting the results of ``episode_ids`` (only ground truth when ``clean``)."""
+        self.outstanding = set(episode_ids)
         self.completed = set()
         self.observations, self.ground_truths, self.distractions = {}, {}, {}
-        self.required = (self.observations, self.ground_truths, self.distractions)
+        self.required = ((self.ground_truths,) if clean else
+                         (self.observations, self.ground_truths, self.distractions))
 
     def wait_for_graph(self):
         """Wait (bounded by ``graph_wait_s``) until simulator and peers are matched."""
@@ -134,11 +139,7 @@ class EpisodeClient:
         publisher = self.clean_commands if clean else self.commands
         stop = self.stop
         episode_ids = [int(e) for e in episode_ids]
-        self.outstanding = set(episode_ids)
-        self.completed = set()
-        self.observations, self.ground_truths, self.distractions = {}, {}, {}
-        self.required = ((self.ground_truths,) if clean else
-                         (self.observations, self.ground_truths, self.distractions))
+        self._expect(episode_ids, clean)
         todo = list(zip(episode_ids, controllers))
         for attempt in range(self.params['max_resends'] + 1):
             for episode_id, controller in todo:
@@ -158,9 +159,7 @@ class EpisodeClient:
                   [dataclasses.replace(self.ground_truths[e],
                                        distraction=self.distractions.get(e))
                    for e in done])
-        self.outstanding, self.completed = set(), set()
-        self.observations, self.ground_truths, self.distractions = {}, {}, {}
-        self.required = (self.observations, self.ground_truths, self.distractions)
+        self._expect(())
         return result
 
     def clean_evaluate(self, controllers):

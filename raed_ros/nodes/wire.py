@@ -67,13 +67,6 @@ class _Writer:
         self.buffer += _STAMP.pack(*stamp)
         self.buffer += _string_bytes(frame_id)
 
-    def sequence(self, data, item_size, count):
-        """Write a sequence of ``count`` primitive items given as little-endian bytes."""
-        self.u32(count)
-        if count:
-            self.align(item_size)
-            self.buffer += data
-
     def result(self):
         return bytes(self.buffer)
 
@@ -189,19 +182,10 @@ def joint_state(stamp, names, positions):
 
     ``stamp`` is ``(sec, nanosec)``; frame_id, velocity and effort stay empty.
     """
-    names = tuple(names)
-    if not names:
-        writer = _Writer()
-        writer.header(stamp, '')
-        writer.block(_names_block(names))
-        writer.u32(0)   # position
-        writer.u32(0)   # velocity
-        writer.u32(0)   # effort
-        return writer.result()
-    # The positions start 8-aligned and fill whole 8-byte words, so the two
-    # empty sequences after them need no padding.
-    return b''.join((_HEADER, _STAMP.pack(*stamp), _joint_state_fields(names), positions,
-                     _EMPTY_SEQUENCES))
+    # The positions (if any) start 8-aligned and fill whole 8-byte words, so
+    # the two empty sequences after them need no padding.
+    return b''.join((_HEADER, _STAMP.pack(*stamp), _joint_state_fields(tuple(names)),
+                     positions, _EMPTY_SEQUENCES))
 
 
 _EMPTY_SEQUENCES = bytes(8)   # velocity and effort: two zero counts
@@ -214,7 +198,8 @@ def _joint_state_fields(names):
     writer.header((0, 0), '')
     writer.block(_names_block(names))
     writer.u32(len(names))
-    writer.align(8)
+    if names:
+        writer.align(8)   # float64 items; an empty sequence is not aligned
     return _after_stamp(writer)
 
 
