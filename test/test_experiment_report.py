@@ -79,6 +79,14 @@ def test_estimate_scales_measured_time_per_iteration():
     assert table.endswith('| all (4 methods) | | | | 8h24m (336% of the 2h30m target) |')
 
 
+def test_estimate_is_not_set_by_a_few_slowed_runs():
+    rows = _rows({'ae': [0.1, 0.2, 0.3]})   # 60, 61, 62 s for 10 iterations, at 2 levels
+    rows[0]['wall_s'] = 600.0               # one run shared the machine with a benchmark
+    table = report.estimate_table(rows, jobs=2, iterations=10)
+    # median of 600, 61, 62, 60, 61, 62 s: 61.5 s (the mean would be 151 s)
+    assert f'| AE | 6 | {report.format_duration(61.5)} | 10 |' in table
+
+
 def test_splice_replaces_only_its_block():
     page = 'intro\n\n<!-- begin generated: a -->\nold\n<!-- end generated: a -->\n\noutro\n'
     page = report.splice(page, 'a', 'new table')

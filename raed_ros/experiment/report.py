@@ -85,9 +85,10 @@ def estimate_table(rows, jobs, iterations=None, overhead_s=0.0):
     """
     Return the cost of the full sweep (the paper's methods, 5 levels x 5 reps).
 
-    Per method, the mean wall time per iteration times the iterations (the
-    measured ones, or ``iterations``: a linear scaling, a lower bound since
-    later iterations train on a larger collection), plus ``overhead_s`` per run
+    Per method, the median wall time per iteration (the median, so that a few
+    runs slowed by other work on the machine do not set the price) times the
+    iterations (the measured ones, or ``iterations``: a linear scaling, a lower
+    bound since later iterations train on a larger collection), plus ``overhead_s`` per run
     (process start and finish), times 25 runs, divided by the ``jobs`` runs
     that share the machine (the measured wall times already include sharing).
     A method of the paper's set that the sweep did not run is priced as RAED
@@ -98,8 +99,8 @@ def estimate_table(rows, jobs, iterations=None, overhead_s=0.0):
     measured = figures.methods_in(rows)
     full = list(plan.PAPER_METHODS[scenario])
     full += [m for m in measured if m not in full]
-    per_iteration = {m: np.mean([r['wall_s'] / max(1, r['iterations'])
-                                 for r in rows if r['method'] == m]) for m in measured}
+    per_iteration = {m: np.median([r['wall_s'] / max(1, r['iterations'])
+                                   for r in rows if r['method'] == m]) for m in measured}
     planned = iterations or int(np.median([r['iterations'] for r in rows]))
     lines = ['| method | measured runs | wall per run | iterations | '
              f'full sweep ({FULL_LEVELS} levels x {FULL_REPS} reps, {jobs} jobs) |',
@@ -165,8 +166,8 @@ def markdown(rows, figure_links, command=None, session_wall_s=None, jobs=1, iter
     parts += ['Numbers stated in Sec. 4.4:', paper_table(rows),
               'Every (method, p), median [q1, q3] over repetitions (metrics on the '
               'distraction-free re-evaluation unless marked "as happened"):', cells_table(rows),
-              f'Cost of the full sweep at the measured speed (run wall time plus '
-              f'{overhead_s:.1f} s measured process start / finish per run):',
+              f'Cost of the full sweep at the measured speed (median run wall time per '
+              f'iteration, plus {overhead_s:.1f} s measured process start / finish per run):',
               estimate_table(rows, jobs, iterations, overhead_s)]
     parts += [f'![{name}]({link})' for name, link in figure_links]
     return '\n\n'.join(parts) + '\n'
