@@ -77,23 +77,19 @@ class EpisodeClient:
         """Keep the observation of an outstanding episode; drop anything else."""
         try:
             episode_id, observation = convert.image_to_observation(msg)
-            self._check(episode_id, self.observations)
         except ValueError as error:
             self.node.get_logger().warning(f'dropped observation: {error}')
             return
-        self.observations[episode_id] = observation
-        self._count(episode_id)
+        self._keep('observation', self.observations, episode_id, observation)
 
     def on_truth(self, msg):
         """Keep the ground truth of an outstanding episode; drop anything else."""
         try:
             episode_id, truth = convert.cloud_to_ground_truth(msg, self._ground_truth_cls)
-            self._check(episode_id, self.ground_truths)
         except ValueError as error:
             self.node.get_logger().warning(f'dropped ground truth: {error}')
             return
-        self.ground_truths[episode_id] = truth
-        self._count(episode_id)
+        self._keep('ground truth', self.ground_truths, episode_id, truth)
 
     def on_applied(self, msg):
         """Keep the distractions outstanding episodes ran with; drop anything else."""
@@ -103,26 +99,23 @@ class EpisodeClient:
             self.node.get_logger().warning(f'dropped applied distraction: {error}')
             return
         for episode_id, distraction in verdicts:
-            try:
-                self._check(episode_id, self.distractions)
-            except ValueError as error:
-                self.node.get_logger().warning(f'dropped applied distraction: {error}')
-                continue
-            self.distractions[episode_id] = distraction
-            self._count(episode_id)
+            self._keep('applied distraction', self.distractions, episode_id, distraction)
 
-    def _check(self, episode_id, received):
+    def _keep(self, what, received, episode_id, value):
+        """Store one result of an outstanding episode; log and drop an unknown or second one."""
         if episode_id not in self.outstanding:
-            raise ValueError(f'unknown episode id {episode_id} (not outstanding)')
-        if episode_id in received:
-            raise ValueError(f'duplicate result for episode id {episode_id}')
+            reason = f'unknown episode id {episode_id} (not outstanding)'
+        elif episode_id in received:
+            reason = f'duplicate result for episode id {episode_id}'
+        else:
+            received[episode_id] = value
+            if self._has_result(episode_id):
+                self.completed.add(episode_id)
+            return
+        self.node.get_logger().warning(f'dropped {what}: {reason}')
 
     def _has_result(self, episode_id):
         return all(episode_id in received for received in self.required)
-
-    def _count(self, episode_id):
-        if self._has_result(episode_id):
-            self.completed.add(episode_id)
 
     def _complete(self):
         return len(self.completed) == len(self.outstanding)
