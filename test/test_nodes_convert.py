@@ -1,12 +1,16 @@
 """Message <-> numpy conversion: round trips and the reasons bad messages are refused."""
 
+import json
 import math
 
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, KeyValue
 import numpy as np
 import pytest
 from raed_ros import paper
 from raed_ros.nodes import convert
+from rclpy.serialization import deserialize_message
+from sensor_msgs.msg import PointCloud2
 
 
 @pytest.mark.parametrize('episode_id', [0, 1, 999_999_999, 1_000_000_000, 123_456_789_012])
@@ -126,21 +130,53 @@ def test_distraction_round_trip_is_exact():
             assert decoded == distraction
 
 
-def test_a_batch_of_verdicts_is_one_message_with_an_episode_per_status():
+def test_a_batch_of_verdicts_is_one_status_with_a_value_per_episode():
     from raed_ros.cell import Distraction, draw_distraction
     verdicts = [(e, draw_distraction('object_arrangement', 0.5, 3, e)) for e in range(40, 60)]
     assert any(d is None for _, d in verdicts) and any(d is not None for _, d in verdicts)
     msg = convert.distractions_to_message(verdicts, 'table')
-    assert len(msg.status) == len(verdicts)
+    assert [s.name for s in msg.status] == ['distractions']
     assert convert.stamp_episode(msg.header.stamp) == 40
-    assert [s.values[0].key for s in msg.status] == ['episode'] * len(verdicts)
+    values = msg.status[0].values
+    assert [v.key for v in values] == [str(e) for e in range(40, 60)]
+    for value, (_, distraction) in zip(values, verdicts):
+        assert value.value == 'none' if distraction is None else \
+            json.loads(value.value) == distraction.to_dict()
     assert convert.message_to_distractions(msg, Distraction) == verdicts
     raw = convert.distractions_to_message_bytes(verdicts, 'table')
+    assert deserialize_message(raw, DiagnosticArray) == msg
     assert convert.message_to_distractions(raw, Distraction) == verdicts
     with pytest.raises(ValueError, match='one verdict'):
         convert.message_to_distraction(msg, Distraction)
     with pytest.raises(ValueError, match='at least one'):
         convert.distractions_to_message([], 'table')
+
+
+def test_batch_and_single_statuses_mix_in_one_message():
+    from raed_ros.cell import Distraction, draw_distraction
+    batch = [(e, draw_distraction('air_hockey', 0.5, 3, e)) for e in range(5)]
+    single = (9, draw_distraction('air_hockey', 1.0, 3, 9))
+    msg = convert.distractions_to_message(batch, 'table')
+    msg.status += convert.distraction_to_message(single[1], single[0], 'table').status
+    assert convert.message_to_distractions(msg, Distraction) == batch + [single]
+    msg.status += convert.distraction_to_message(None, 2, 'table').status
+    with pytest.raises(ValueError, match='two verdicts'):
+        convert.message_to_distractions(msg, Distraction)
+
+
+@pytest.mark.parametrize('key, value, reason', [
+    ('x7', 'none', 'not an integer'),
+    ('-1', 'none', 'outside'),
+    ('7', '{"kind": "puck"', 'episode 7: distraction unreadable'),
+    ('7', '{"kind": "puck", "object_index": -1}', 'episode 7: distraction unreadable'),
+    ('7', '[1, 2]', 'episode 7: distraction unreadable'),
+])
+def test_bad_value_in_a_batch_refuses_the_message(key, value, reason):
+    from raed_ros.cell import Distraction
+    msg = convert.distractions_to_message([(1, None), (2, None)], 'table')
+    msg.status[0].values[1] = KeyValue(key=key, value=value)
+    with pytest.raises(ValueError, match=reason):
+        convert.message_to_distractions(msg, Distraction)
 
 
 def test_a_single_verdict_without_episode_value_takes_the_stamp():
@@ -166,7 +202,7 @@ def test_bad_distraction_is_refused():
         with pytest.raises(ValueError, match=reason):
             convert.message_to_distraction(msg, Distraction)
     msg.status[0].name = 'other'
-    with pytest.raises(ValueError, match="named 'other'"):
+    with pytest.raises(ValueError, match="named 'other', expected 'distractions' or"):
         convert.message_to_distraction(msg, Distraction)
     msg.status = []
     with pytest.raises(ValueError, match='no status'):
@@ -231,3 +267,54 @@ def test_ground_truth_rows_out_of_order_are_refused():
         msg.data = rows.tobytes()
         with pytest.raises(ValueError, match=reason):
             convert.cloud_to_ground_truth(msg, GroundTruth)
+
+
+def _chunk_truths():
+    from raed_ros.cell import draw_distraction, run_episode
+    return [(episode_id, run_episode('air_hockey', np.full(4, value),
+                                     distraction=draw_distraction('air_hockey', 0.5, 1, 3))
+             .ground_truth) for episode_id, value in ((40, 0.1), (7, 0.5), (10 ** 15, 0.9))]
+
+
+def test_a_chunk_of_ground_truths_is_one_cloud_with_each_row_stamped():
+    from raed_ros.cell import GroundTruth
+    truths = _chunk_truths()
+    msg = convert.ground_truths_to_cloud(truths, 'table')
+    assert convert.stamp_episode(msg.header.stamp) == 40
+    assert [f.name for f in msg.fields][-2:] == ['episode_sec', 'episode_nanosec']
+    raw = convert.ground_truths_to_cloud_bytes(truths, 'table')
+    assert deserialize_message(raw, PointCloud2) == msg
+    for data in (msg, raw):
+        decoded = convert.cloud_to_ground_truths(data, GroundTruth)
+        assert [e for e, _ in decoded] == [40, 7, 10 ** 15]
+        for (_, got), (_, want) in zip(decoded, truths):
+            assert np.array_equal(got.final_positions, want.final_positions)
+            assert np.array_equal(got.trajectory, want.trajectory)
+            assert np.array_equal(got.moved, want.moved)
+            assert got.distraction is None     # it travels on its own topic
+    with pytest.raises(ValueError, match='expected one episode, got 3'):
+        convert.cloud_to_ground_truth(msg, GroundTruth)
+    with pytest.raises(ValueError, match='at least one'):
+        convert.ground_truths_to_cloud([], 'table')
+
+
+def test_a_chunk_cloud_with_split_or_unstamped_episodes_is_refused():
+    from raed_ros.cell import GroundTruth
+    truths = _chunk_truths()
+    good = convert.ground_truths_to_cloud(truths, 'table')
+    rows = np.frombuffer(bytes(good.data), dtype=convert.GROUND_TRUTH_CHUNK_DTYPE)
+    first = len(rows) // 3
+    for damage, reason in (
+            (lambda r: r.__setitem__(-1, r[0]), 'not contiguous'),   # 40's row at the end
+            (lambda r: r['episode_nanosec'].__setitem__(0, 2_000_000_000), 'encodes no episode'),
+            (lambda r: r['object'].__setitem__(first, -1), 'episode 7: object rows missing')):
+        damaged = rows.copy()
+        damage(damaged)
+        msg = convert.ground_truths_to_cloud(truths, 'table')
+        msg.data = damaged.tobytes()
+        with pytest.raises(ValueError, match=reason):
+            convert.cloud_to_ground_truths(msg, GroundTruth)
+    empty = convert.ground_truths_to_cloud(truths, 'table')
+    empty.width, empty.row_step, empty.data = 0, 0, b''
+    with pytest.raises(ValueError, match='no points'):
+        convert.cloud_to_ground_truths(empty, GroundTruth)

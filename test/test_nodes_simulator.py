@@ -39,8 +39,8 @@ class Client:
         self.images.setdefault(convert.stamp_episode(msg.header.stamp), []).append(msg)
 
     def _on_truth(self, msg):
-        episode_id, truth = convert.cloud_to_ground_truth(msg, GroundTruth)
-        self.truths.setdefault(episode_id, []).append(truth)
+        for episode_id, truth in convert.cloud_to_ground_truths(msg, GroundTruth):
+            self.truths.setdefault(episode_id, []).append(truth)
 
     def _on_applied(self, msg):
         for episode_id, distraction in convert.message_to_distractions(msg, Distraction):
@@ -227,8 +227,12 @@ def test_bad_stamps_are_dropped_by_the_distraction_node_and_the_simulator(ros_wo
             f'[{node}]' in line and text in line and reason in line
             for line in world.lines), 10, f'{node} to log {text!r}')
     # Only the good commands got verdicts (besides the test's own fake one).
-    answered = [v.value for m in verdicts for s in m.status for v in s.values
-                if v.key == 'episode']
-    assert sorted(a for a in answered if not a.startswith('-')) == ['310', '311']
+    answered = []
+    for msg in verdicts:
+        try:
+            answered += [e for e, _ in convert.message_to_distractions(msg, Distraction)]
+        except ValueError:
+            assert msg.status[0].values[0].value.startswith('-')   # the fake one
+    assert sorted(answered) == [310, 311]
     assert world.graphs[0].processes['distraction_node'].poll() is None
     assert world.graphs[0].processes['simulator_node'].poll() is None

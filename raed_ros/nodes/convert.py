@@ -16,6 +16,7 @@ delivers).
 """
 
 import array
+import dataclasses
 import functools
 import json
 import math
@@ -31,8 +32,10 @@ NANOSECONDS = 1_000_000_000
 MAX_EPISODE_ID = (2 ** 31) * NANOSECONDS - 1   # builtin_interfaces/Time.sec is int32
 OBSERVATION_ENCODINGS = ('32FC1', 'mono8')
 _BYTES_PER_PIXEL = {'32FC1': 4, 'mono8': 1}
-# Distraction verdicts ride on a DiagnosticArray, one status of this name per
-# episode, whose first value (this key) is the episode id.
+# Distraction verdicts ride on a DiagnosticArray: a status of the batch name
+# holds several episodes (key: episode id, value: JSON or none); one of the
+# single name holds one episode, a value per field, the first (this key) its id.
+DISTRACTION_BATCH_STATUS = 'distractions'
 DISTRACTION_STATUS = 'distraction'
 EPISODE_KEY = 'episode'
 NO_DISTRACTION = 'none'
@@ -240,62 +243,82 @@ def distractions_to_message(verdicts, frame_id):
     Encode the distraction verdicts of several episodes as one DiagnosticArray.
 
     ``verdicts`` is ``[(episode_id, Distraction or None)]`` (None: no
-    distraction). One status per episode, named ``distraction``: ``message``
-    is the kind (``none``, ``force``, ``puck``), ``values`` start with
-    ``episode`` (the id in decimal), then the fields of
-    ``Distraction.to_dict()`` as JSON (floats round-trip exactly).
-    ``header.stamp`` is the first episode's stamp. One message per batch
-    rather than per episode: the graph's cost is per message.
+    distraction). One status, named ``distractions``, with one value per
+    episode: the key is the episode id in decimal, the value ``none`` or
+    ``Distraction.to_dict()`` as a JSON object (floats round-trip exactly).
+    ``header.stamp`` is the first episode's stamp. One message per batch, and
+    two strings per episode, because the graph pays per message and its
+    decoders per string (:func:`distraction_to_message` is the one-episode
+    form, a value per field, for hand-written clients).
     """
-    stamp, statuses = _distraction_statuses(verdicts)
-    msg = DiagnosticArray()
-    msg.header.stamp = Time(sec=stamp[0], nanosec=stamp[1])
-    msg.header.frame_id = frame_id
-    for _, _, message, _, values in statuses:
-        status = DiagnosticStatus(level=DiagnosticStatus.OK, name=DISTRACTION_STATUS,
-                                  message=message)
-        status.values = [KeyValue(key=k, value=v) for k, v in values]
-        msg.status.append(status)
-    return msg
+    return _typed_array(*_batch_status(verdicts), frame_id)
 
 
 def distractions_to_message_bytes(verdicts, frame_id):
     """Return :func:`distractions_to_message` serialized (what the nodes publish)."""
-    stamp, statuses = _distraction_statuses(verdicts)
-    return wire.diagnostic_array(stamp, frame_id, statuses)
+    stamp, status = _batch_status(verdicts)
+    return wire.diagnostic_array(stamp, frame_id, [status])
 
 
-def _distraction_statuses(verdicts):
+def _batch_status(verdicts):
     verdicts = list(verdicts)
     if not verdicts:
         raise ValueError('verdicts: expected at least one (episode id, distraction)')
-    statuses = []
-    for episode_id, distraction in verdicts:
-        fields = {} if distraction is None else distraction.to_dict()
-        values = [(EPISODE_KEY, str(int(episode_id)))]
-        values += [(k, json.dumps(v)) for k, v in fields.items()]
-        statuses.append((DiagnosticStatus.OK[0], DISTRACTION_STATUS,
-                         fields.get('kind', NO_DISTRACTION), '', values))
-    return _wire_stamp(verdicts[0][0]), statuses
+    values = [(str(int(episode_id)), NO_DISTRACTION if distraction is None
+               else json.dumps(distraction.to_dict()))
+              for episode_id, distraction in verdicts]
+    status = (DiagnosticStatus.OK[0], DISTRACTION_BATCH_STATUS,
+              f'{len(values)} episode(s)', '', values)
+    return _wire_stamp(verdicts[0][0]), status
 
 
 def distraction_to_message(distraction, episode_id, frame_id):
-    """Encode one episode's verdict (:func:`distractions_to_message` of one)."""
-    return distractions_to_message([(episode_id, distraction)], frame_id)
+    """
+    Encode one episode's verdict with a value per field (the form a person writes).
+
+    One status named ``distraction``: ``message`` is the kind (``none``,
+    ``force``, ``puck``), ``values`` start with ``episode`` (the id in
+    decimal), then each field of ``Distraction.to_dict()`` as JSON.
+    """
+    return _typed_array(*_single_status(distraction, episode_id), frame_id)
 
 
 def distraction_to_message_bytes(distraction, episode_id, frame_id):
     """Return :func:`distraction_to_message` serialized."""
-    return distractions_to_message_bytes([(episode_id, distraction)], frame_id)
+    stamp, status = _single_status(distraction, episode_id)
+    return wire.diagnostic_array(stamp, frame_id, [status])
+
+
+def _single_status(distraction, episode_id):
+    fields = {} if distraction is None else distraction.to_dict()
+    values = [(EPISODE_KEY, str(int(episode_id)))]
+    values += [(k, json.dumps(v)) for k, v in fields.items()]
+    status = (DiagnosticStatus.OK[0], DISTRACTION_STATUS,
+              fields.get('kind', NO_DISTRACTION), '', values)
+    return _wire_stamp(episode_id), status
+
+
+def _typed_array(stamp, status, frame_id):
+    level, name, message, hardware_id, values = status
+    msg = DiagnosticArray()
+    msg.header.stamp = Time(sec=stamp[0], nanosec=stamp[1])
+    msg.header.frame_id = frame_id
+    msg.status = [DiagnosticStatus(level=bytes([level]), name=name, message=message,
+                                   hardware_id=hardware_id,
+                                   values=[KeyValue(key=k, value=v) for k, v in values])]
+    return msg
 
 
 def message_to_distractions(msg, distraction_cls):
     """
     Decode verdicts (typed or serialized); return ``[(episode_id, Distraction or None)]``.
 
-    A status without an ``episode`` value takes the header's stamp, which is
-    only unambiguous in an array of one status (as the first message contract
-    had it). Any bad status makes the whole message bad (``ValueError``).
+    Takes both forms, even mixed in one array: ``distractions`` statuses (a
+    value per episode) and ``distraction`` statuses (one episode, a value per
+    field). A ``distraction`` status without an ``episode`` value takes the
+    header's stamp, which is only unambiguous in an array of one status. Any
+    bad status or value makes the whole message bad (``ValueError``), and so
+    does an episode given twice.
     """
     if isinstance(msg, (bytes, bytearray, memoryview)):
         msg = wire.read_diagnostic_array(msg)
@@ -303,20 +326,51 @@ def message_to_distractions(msg, distraction_cls):
         raise ValueError('no status in the distraction message')
     verdicts = []
     for index, status in enumerate(msg.status):
-        if status.name != DISTRACTION_STATUS:
-            raise ValueError(f'status {index}: named {status.name!r}, expected '
-                             f'{DISTRACTION_STATUS!r}')
-        fields = {kv.key: kv.value for kv in status.values}
-        episode_text = fields.pop(EPISODE_KEY, None)
-        if episode_text is not None:
-            episode_id = _episode_value(episode_text, index)
-        elif len(msg.status) == 1:
-            episode_id = stamp_episode(msg.header.stamp)
+        if status.name == DISTRACTION_BATCH_STATUS:
+            verdicts += _batch_verdicts(status, distraction_cls, index)
+        elif status.name == DISTRACTION_STATUS:
+            verdicts.append(_single_verdict(msg, status, distraction_cls, index))
         else:
-            raise ValueError(f'status {index}: no {EPISODE_KEY!r} value')
-        verdicts.append((episode_id, _status_distraction(status.message, fields,
-                                                         distraction_cls, index)))
+            raise ValueError(f'status {index}: named {status.name!r}, expected '
+                             f'{DISTRACTION_BATCH_STATUS!r} or {DISTRACTION_STATUS!r}')
+    if len({episode_id for episode_id, _ in verdicts}) != len(verdicts):
+        raise ValueError('an episode has two verdicts in one message')
     return verdicts
+
+
+def _batch_verdicts(status, distraction_cls, index):
+    verdicts = []
+    for pair in status.values:
+        episode_id = _episode_value(pair.key, index)
+        if pair.value == NO_DISTRACTION:
+            verdicts.append((episode_id, None))
+            continue
+        try:
+            fields = json.loads(pair.value)
+            distraction = distraction_cls.from_dict(fields)
+        except (json.JSONDecodeError, TypeError, KeyError, ValueError) as error:
+            raise ValueError(f'status {index}, episode {episode_id}: distraction '
+                             f'unreadable: {error}') from error
+        verdicts.append((episode_id, distraction))
+    return verdicts
+
+
+def _single_verdict(msg, status, distraction_cls, index):
+    fields = {kv.key: kv.value for kv in status.values}
+    episode_text = fields.pop(EPISODE_KEY, None)
+    if episode_text is not None:
+        episode_id = _episode_value(episode_text, index)
+    elif len(msg.status) == 1:
+        episode_id = stamp_episode(msg.header.stamp)
+    else:
+        raise ValueError(f'status {index}: no {EPISODE_KEY!r} value')
+    if status.message == NO_DISTRACTION:
+        return episode_id, None
+    try:
+        return episode_id, distraction_cls.from_dict(
+            {k: json.loads(v) for k, v in fields.items()})
+    except (json.JSONDecodeError, TypeError, KeyError, ValueError) as error:
+        raise ValueError(f'status {index}: distraction fields unreadable: {error}') from error
 
 
 def message_to_distraction(msg, distraction_cls):
@@ -336,67 +390,120 @@ def _episode_value(text, index):
     return episode_id
 
 
-def _status_distraction(message, fields, distraction_cls, index):
-    if message == NO_DISTRACTION:
-        return None
-    try:
-        return distraction_cls.from_dict({k: json.loads(v) for k, v in fields.items()})
-    except (json.JSONDecodeError, TypeError, KeyError, ValueError) as error:
-        raise ValueError(f'status {index}: distraction fields unreadable: {error}') from error
-
-
 # --- ground truth <-> sensor_msgs/PointCloud2 ------------------------------------------
 
 # One row per point: final positions of the objects of interest (object = its
 # index, moved = 1 if it moved), then the sampled trajectory (object = -1).
+# A chunk's cloud adds each row's episode as its stamp (sec, nanosec).
 GROUND_TRUTH_DTYPE = np.dtype({'names': ['x', 'y', 'object', 'moved'],
                                'formats': ['<f8', '<f8', '<i4', 'u1'],
                                'offsets': [0, 8, 16, 20], 'itemsize': 24})
+GROUND_TRUTH_CHUNK_DTYPE = np.dtype({
+    'names': ['x', 'y', 'object', 'moved', 'episode_sec', 'episode_nanosec'],
+    'formats': ['<f8', '<f8', '<i4', 'u1', '<i4', '<u4'],
+    'offsets': [0, 8, 16, 20, 24, 28], 'itemsize': 32})
 _GROUND_TRUTH_FIELDS = [('x', 0, PointField.FLOAT64), ('y', 8, PointField.FLOAT64),
                         ('object', 16, PointField.INT32), ('moved', 20, PointField.UINT8)]
-_GROUND_TRUTH_WIRE_FIELDS = [(n, o, t, 1) for n, o, t in _GROUND_TRUTH_FIELDS]
+_GROUND_TRUTH_CHUNK_FIELDS = _GROUND_TRUTH_FIELDS + [
+    ('episode_sec', 24, PointField.INT32), ('episode_nanosec', 28, PointField.UINT32)]
+_GROUND_TRUTH_LAYOUTS = {
+    tuple((n, o, t, 1) for n, o, t in fields): dtype
+    for fields, dtype in ((_GROUND_TRUTH_FIELDS, GROUND_TRUTH_DTYPE),
+                          (_GROUND_TRUTH_CHUNK_FIELDS, GROUND_TRUTH_CHUNK_DTYPE))}
+_WIRE_FIELDS = {dtype: list(layout) for layout, dtype in _GROUND_TRUTH_LAYOUTS.items()}
 TRAJECTORY_ROW = -1
 
 
 def ground_truth_to_cloud(ground_truth, episode_id, frame_id):
     """
-    Encode an episode's ground truth (analysis only) as a PointCloud2 in table frame.
+    Encode one episode's ground truth (analysis only) as a PointCloud2 in table frame.
 
     Fields ``x``, ``y`` (float64, exact), ``object`` (int32) and ``moved``
     (uint8): first one row per object of interest (``object`` = its index,
     ``moved`` = 1 if it moved), then the trajectory samples (``object`` = -1).
-    The distraction applied travels separately (:func:`distractions_to_message`).
+    ``header.stamp`` is the episode's. The distraction applied travels
+    separately (:func:`distractions_to_message`).
     """
-    rows = _ground_truth_rows(ground_truth)
+    return _typed_cloud(_wire_stamp(episode_id), frame_id, GROUND_TRUTH_DTYPE,
+                        _ground_truth_rows(ground_truth, GROUND_TRUTH_DTYPE))
+
+
+def ground_truth_to_cloud_bytes(ground_truth, episode_id, frame_id):
+    """Return :func:`ground_truth_to_cloud` serialized."""
+    return _cloud_bytes(_wire_stamp(episode_id), frame_id, GROUND_TRUTH_DTYPE,
+                        _ground_truth_rows(ground_truth, GROUND_TRUTH_DTYPE))
+
+
+def ground_truths_to_cloud(truths, frame_id):
+    """
+    Encode the ground truths of a chunk of episodes as one PointCloud2.
+
+    ``truths`` is ``[(episode_id, GroundTruth)]``. Each episode's rows are
+    those of :func:`ground_truth_to_cloud`, one after the other, plus the
+    fields ``episode_sec`` (int32) and ``episode_nanosec`` (uint32): the
+    episode's stamp. ``header.stamp`` is the first episode's. One message per
+    chunk: the graph pays per message, not per byte.
+    """
+    stamp, rows = _chunk_rows(truths)
+    return _typed_cloud(stamp, frame_id, GROUND_TRUTH_CHUNK_DTYPE, rows)
+
+
+def ground_truths_to_cloud_bytes(truths, frame_id):
+    """Return :func:`ground_truths_to_cloud` serialized (what the simulator publishes)."""
+    stamp, rows = _chunk_rows(truths)
+    return _cloud_bytes(stamp, frame_id, GROUND_TRUTH_CHUNK_DTYPE, rows)
+
+
+def _chunk_rows(truths):
+    truths = list(truths)
+    if not truths:
+        raise ValueError('truths: expected at least one (episode id, ground truth)')
+    parts = []
+    for episode_id, truth in truths:
+        rows = _ground_truth_rows(truth, GROUND_TRUTH_CHUNK_DTYPE)
+        rows['episode_sec'], rows['episode_nanosec'] = _wire_stamp(episode_id)
+        parts.append(rows)
+    # Joined as bytes: np.concatenate would drop the dtype's padding (itemsize 29).
+    rows = np.frombuffer(b''.join(rows.tobytes() for rows in parts),
+                         dtype=GROUND_TRUTH_CHUNK_DTYPE)
+    return _wire_stamp(truths[0][0]), rows
+
+
+def _typed_cloud(stamp, frame_id, dtype, rows):
     msg = PointCloud2()
-    msg.header.stamp = episode_stamp(episode_id)
+    msg.header.stamp = Time(sec=stamp[0], nanosec=stamp[1])
     msg.header.frame_id = frame_id
     msg.height, msg.width = 1, len(rows)
-    msg.fields = [PointField(name=n, offset=o, datatype=t, count=1)
-                  for n, o, t in _GROUND_TRUTH_FIELDS]
+    msg.fields = [PointField(name=n, offset=o, datatype=t, count=c)
+                  for n, o, t, c in _WIRE_FIELDS[dtype]]
     msg.is_bigendian = False
-    msg.point_step = GROUND_TRUTH_DTYPE.itemsize
+    msg.point_step = dtype.itemsize
     msg.row_step = msg.point_step * len(rows)
     msg.is_dense = True
     msg.data = array.array('B', rows.tobytes())
     return msg
 
 
+def _cloud_bytes(stamp, frame_id, dtype, rows):
+    return wire.point_cloud(stamp, frame_id, 1, len(rows), _WIRE_FIELDS[dtype], False,
+                            dtype.itemsize, dtype.itemsize * len(rows), rows.tobytes(), True)
+
+
 def _xy(rows):
     """Return the (N, 2) float64 view of the ``x``, ``y`` fields of ground-truth rows."""
     return np.ndarray((len(rows), 2), dtype='<f8', buffer=rows,
-                      strides=(GROUND_TRUTH_DTYPE.itemsize, 8))
+                      strides=(rows.dtype.itemsize, 8))
 
 
-def _ground_truth_rows(ground_truth):
+def _ground_truth_rows(ground_truth, dtype):
     positions = np.asarray(ground_truth.final_positions, dtype=np.float64).reshape(-1, 2)
     trajectory = np.zeros((0, 2)) if ground_truth.trajectory is None else np.asarray(
         ground_truth.trajectory, dtype=np.float64).reshape(-1, 2)
     objects = len(positions)
     # A copy of the template's bytes: ndarray.copy() of a dtype with padding
     # may leave the padding uninitialised, and the padding goes on the wire.
-    rows = np.frombuffer(bytearray(_rows_template(objects, len(trajectory))),
-                         dtype=GROUND_TRUTH_DTYPE)
+    rows = np.frombuffer(bytearray(_rows_template(objects, len(trajectory), dtype)),
+                         dtype=dtype)
     xy = _xy(rows)
     xy[:objects] = positions
     xy[objects:] = trajectory
@@ -405,53 +512,88 @@ def _ground_truth_rows(ground_truth):
 
 
 @functools.lru_cache(maxsize=16)
-def _rows_template(objects, samples):
+def _rows_template(objects, samples, dtype):
     """Return the bytes of ground-truth rows with only the ``object`` column filled in."""
-    rows = np.zeros(objects + samples, dtype=GROUND_TRUTH_DTYPE)
+    rows = np.zeros(objects + samples, dtype=dtype)
     rows['object'][:objects] = np.arange(objects)
     rows['object'][objects:] = TRAJECTORY_ROW
     return rows.tobytes()
 
 
-def ground_truth_to_cloud_bytes(ground_truth, episode_id, frame_id):
-    """Return :func:`ground_truth_to_cloud` serialized (what the simulator publishes)."""
-    rows = _ground_truth_rows(ground_truth)
-    return wire.point_cloud(_wire_stamp(episode_id), frame_id, 1, len(rows),
-                            _GROUND_TRUTH_WIRE_FIELDS, False, GROUND_TRUTH_DTYPE.itemsize,
-                            GROUND_TRUTH_DTYPE.itemsize * len(rows), rows.tobytes(), True)
-
-
 def cloud_to_ground_truth(msg, ground_truth_cls, distraction=None):
-    """
-    Decode ground truth; return ``(episode_id, GroundTruth)``.
+    """Decode a cloud of exactly one episode; return ``(episode_id, GroundTruth)``."""
+    truths = cloud_to_ground_truths(msg, ground_truth_cls)
+    if len(truths) != 1:
+        raise ValueError(f'ground truth cloud: expected one episode, got {len(truths)}')
+    episode_id, truth = truths[0]
+    return episode_id, dataclasses.replace(truth, distraction=distraction)
 
-    No trajectory rows -> ``trajectory`` None (object arrangement). The
-    distraction applied comes from its own message and is passed in.
-    ``msg`` is a typed message or its serialized bytes.
+
+def cloud_to_ground_truths(msg, ground_truth_cls):
+    """
+    Decode ground truth (typed or serialized); return ``[(episode_id, GroundTruth)]``.
+
+    Takes both layouts: a chunk's (rows carry ``episode_sec`` /
+    ``episode_nanosec``; an episode's rows must be contiguous) and one
+    episode's (its id in ``header.stamp``). No trajectory rows -> ``trajectory``
+    None (object arrangement). ``distraction`` is None: the distraction applied
+    comes from its own message.
     """
     if isinstance(msg, (bytes, bytearray, memoryview)):
         msg = wire.read_point_cloud(msg)
-    layout = [(f.name, f.offset, f.datatype, f.count) for f in msg.fields]
-    if layout != _GROUND_TRUTH_WIRE_FIELDS or msg.is_bigendian \
-            or msg.point_step != GROUND_TRUTH_DTYPE.itemsize:
-        raise ValueError('ground truth cloud: fields are not x, y, object, moved')
+    dtype = _GROUND_TRUTH_LAYOUTS.get(tuple((f.name, f.offset, f.datatype, f.count)
+                                            for f in msg.fields))
+    if dtype is None or msg.is_bigendian or msg.point_step != dtype.itemsize:
+        raise ValueError('ground truth cloud: fields are not x, y, object, moved '
+                         '[, episode_sec, episode_nanosec]')
+    if not msg.width * msg.height:
+        raise ValueError('ground truth cloud: no points')
     if len(msg.data) != msg.point_step * msg.width * msg.height:
         raise ValueError('ground truth cloud: data size does not match its points')
-    rows = np.frombuffer(msg.data, dtype=GROUND_TRUTH_DTYPE)
-    # Plain lists: a cloud has a handful of objects and ~100 samples, too few
-    # for numpy's per-call overhead to pay (this runs for every episode).
+    rows = np.frombuffer(msg.data, dtype=dtype)
+    if dtype is GROUND_TRUTH_DTYPE:
+        segments = [(stamp_episode(msg.header.stamp), 0, len(rows))]
+    else:
+        segments = _episode_segments(rows)
+    # Plain lists: an episode has a handful of objects and ~100 samples, too
+    # few for numpy's per-call overhead to pay (this runs for every episode).
     index = rows['object'].tolist()
+    xy, moved = _xy(rows), rows['moved']
+    truths = []
+    for episode_id, start, end in segments:
+        objects = _object_rows(index[start:end], episode_id)
+        trajectory = xy[start + objects:end].copy() if end - start > objects else None
+        truths.append((episode_id, ground_truth_cls(
+            final_positions=xy[start:start + objects].copy(), trajectory=trajectory,
+            moved=moved[start:start + objects] != 0, distraction=None)))
+    return truths
+
+
+def _episode_segments(rows):
+    """Return ``[(episode_id, first row, end row)]`` of a chunk cloud's episodes."""
+    sec = rows['episode_sec'].astype(np.int64)
+    nanosec = rows['episode_nanosec'].astype(np.int64)
+    if sec.min() < 0 or nanosec.max() >= NANOSECONDS:
+        raise ValueError('ground truth cloud: the episode stamp of a row encodes no episode id')
+    ids = sec * NANOSECONDS + nanosec
+    starts = np.flatnonzero(np.diff(ids)) + 1
+    bounds = [0] + starts.tolist() + [len(rows)]
+    episode_ids = ids[bounds[:-1]].tolist()
+    if len(set(episode_ids)) != len(episode_ids):
+        raise ValueError('ground truth cloud: the rows of an episode are not contiguous')
+    return list(zip(episode_ids, bounds[:-1], bounds[1:]))
+
+
+def _object_rows(index, episode_id):
+    """Return how many object rows start ``index`` (the ``object`` column); check the rest."""
     objects = next((i for i, value in enumerate(index) if value < 0), len(index))
     if not objects or index[:objects] != list(range(objects)):
-        raise ValueError('ground truth cloud: object rows missing or out of order')
+        raise ValueError(f'ground truth cloud, episode {episode_id}: object rows missing '
+                         'or out of order')
     if index[objects:].count(TRAJECTORY_ROW) != len(index) - objects:
-        raise ValueError(f'ground truth cloud: a row after the objects is not a trajectory '
-                         f'sample (object = {TRAJECTORY_ROW})')
-    xy = _xy(rows)
-    trajectory = xy[objects:].copy() if len(rows) > objects else None
-    truth = ground_truth_cls(final_positions=xy[:objects].copy(), trajectory=trajectory,
-                             moved=rows['moved'][:objects] != 0, distraction=distraction)
-    return stamp_episode(msg.header.stamp), truth
+        raise ValueError(f'ground truth cloud, episode {episode_id}: a row after the '
+                         f'objects is not a trajectory sample (object = {TRAJECTORY_ROW})')
+    return objects
 
 
 # --- live state ---------------------------------------------------------------------

@@ -1,10 +1,10 @@
 """
 The AURORA node's side of the episode topics: send a batch, gather its results.
 
-:class:`EpisodeClient` publishes one JointState per controller and collects the
-observation Image, ground-truth PointCloud2 and applied distraction (a chunk's
-worth per message) of each episode by its id, decoding each result as it
-arrives; a clean re-evaluation only gets ground truth back. Messages travel
+:class:`EpisodeClient` publishes one JointState per controller and collects, by
+episode id, each episode's observation Image and the ground-truth PointCloud2
+and applied distractions (a chunk's worth per message each), decoding each
+result as it arrives; a clean re-evaluation only gets ground truth back. Messages travel
 serialized (:mod:`raed_ros.nodes.wire`). A result for an episode not
 outstanding, or a second result for one, is logged and dropped. Episodes
 still missing after ``result_timeout_s`` are sent again (up to
@@ -83,13 +83,14 @@ class EpisodeClient:
         self._keep('observation', self.observations, episode_id, observation)
 
     def on_truth(self, msg):
-        """Keep the ground truth of an outstanding episode; drop anything else."""
+        """Keep the ground truths of outstanding episodes (a chunk's worth); drop the rest."""
         try:
-            episode_id, truth = convert.cloud_to_ground_truth(msg, self._ground_truth_cls)
+            truths = convert.cloud_to_ground_truths(msg, self._ground_truth_cls)
         except ValueError as error:
             self.node.get_logger().warning(f'dropped ground truth: {error}')
             return
-        self._keep('ground truth', self.ground_truths, episode_id, truth)
+        for episode_id, truth in truths:
+            self._keep('ground truth', self.ground_truths, episode_id, truth)
 
     def on_applied(self, msg):
         """Keep the distractions outstanding episodes ran with; drop anything else."""

@@ -177,14 +177,15 @@ class SimulatorNode(Node):
 
     def publish(self, episode_ids, episodes):
         """
-        Publish each episode's observation and ground truth, and the chunk's distractions.
+        Publish each episode's observation, and the chunk's ground truth and distractions.
 
-        The distractions applied go out as one message per chunk. A clean
-        re-evaluation (``clean_targets``) only needs its ground truth.
+        Ground truth and the distractions applied go out as one message per
+        chunk each. A clean re-evaluation (``clean_targets``) only needs its
+        ground truth.
         """
         camera, table = self.params['camera_frame'], self.params['table_frame']
         encoding = self.params['observation_encoding']
-        applied = []
+        truths, applied = [], []
         for episode_id, episode in zip(episode_ids, episodes):
             truth = episode.ground_truth
             if episode_id in self.clean:
@@ -193,9 +194,10 @@ class SimulatorNode(Node):
                 self.observations.publish(convert.observation_to_image_bytes(
                     episode.observation, episode_id, camera, encoding))
                 applied.append((episode_id, truth.distraction))
-            self.truths.publish(convert.ground_truth_to_cloud_bytes(truth, episode_id, table))
+            truths.append((episode_id, truth))
             self.in_flight.discard(episode_id)
             self.done[episode_id] = None
+        self.truths.publish(convert.ground_truths_to_cloud_bytes(truths, table))
         if applied:
             self.applied.publish(convert.distractions_to_message_bytes(applied, table))
         while len(self.done) > REMEMBERED_EPISODES:
