@@ -149,3 +149,43 @@ def test_bad_stamp_in_bytes_is_refused():
     msg.header.stamp.nanosec = 1_500_000_000
     with pytest.raises(ValueError, match='encodes no episode id'):
         convert.message_episode(serialize_message(msg))
+
+
+def test_joint_state_fast_path_reads_only_the_exact_layout():
+    names = convert.joint_names(4)
+    raw = convert.controller_to_joint_state_bytes([0.1, 0.2, 0.3, 0.4], 10 ** 9 + 5)
+    stamp, positions = wire.joint_state_positions(raw, names)
+    full = wire.read_joint_state(raw)
+    assert stamp == (full.header.stamp.sec, full.header.stamp.nanosec) == (1, 5)
+    assert list(positions) == list(full.position)
+    other = JointState(name=names, position=list(positions))
+    other.header.stamp = convert.episode_stamp(3)
+    for change in (lambda m: setattr(m.header, 'frame_id', 'arm'),
+                   lambda m: setattr(m, 'velocity', [0.0] * 4),
+                   lambda m: setattr(m, 'name', list(reversed(names)))):
+        msg = JointState(header=other.header, name=list(names), position=list(positions))
+        change(msg)
+        data = serialize_message(msg)
+        assert wire.joint_state_positions(data, names) is None
+        assert convert.joint_state_to_controller(data, 4)[0] == 3   # the full path reads it
+    assert wire.joint_state_positions(raw[:-1], names) is None
+    assert wire.joint_state_positions(raw, convert.joint_names(8)) is None
+
+
+def test_images_of_a_known_layout_read_like_the_first(episodes):
+    observation = episodes[0].observation
+    for frame_id, encoding in (('cam', '32FC1'), ('other_camera', '32FC1'), ('cam', 'mono8')):
+        for episode_id in (1, 2, 10 ** 12):
+            raw = convert.observation_to_image_bytes(observation, episode_id, frame_id,
+                                                     encoding)
+            read = wire.read_image(raw)
+            typed = deserialize_message(raw, Image)
+            assert read.header.frame_id == frame_id and read.encoding == encoding
+            assert (read.header.stamp.sec, read.header.stamp.nanosec) == \
+                (typed.header.stamp.sec, typed.header.stamp.nanosec)
+            assert (read.height, read.width, read.step) == \
+                (typed.height, typed.width, typed.step)
+            assert bytes(read.data) == bytes(typed.data)
+            with pytest.raises(ValueError):
+                wire.read_image(raw[:-1])     # a known layout, but pixels missing
+    assert len(wire._IMAGE_LAYOUTS) <= wire._KNOWN_BLOCKS_MAX

@@ -16,6 +16,7 @@ delivers).
 """
 
 import array
+import collections
 import dataclasses
 import functools
 import json
@@ -32,6 +33,7 @@ NANOSECONDS = 1_000_000_000
 MAX_EPISODE_ID = (2 ** 31) * NANOSECONDS - 1   # builtin_interfaces/Time.sec is int32
 OBSERVATION_ENCODINGS = ('32FC1', 'mono8')
 _BYTES_PER_PIXEL = {'32FC1': 4, 'mono8': 1}
+_ONE_F32_BITS = int(np.float32(1.0).view(np.uint32))
 # Distraction verdicts ride on a DiagnosticArray: a status of the batch name
 # holds several episodes (key: episode id, value: JSON or none); one of the
 # single name holds one episode, a value per field, the first (this key) its id.
@@ -101,11 +103,6 @@ _CONTROLLER_DIMS = (paper.CONTROLLER_DIM_AIR_HOCKEY, paper.CONTROLLER_DIM_OBJECT
 _JOINT_NAMES.update({dim: joint_names(dim) for dim in _CONTROLLER_DIMS})
 
 
-def _angle(value):
-    # The cell's mapping (raed_ros.cell.scenarios.joint_targets), operation for operation.
-    return paper.JOINT_LIMIT * (2.0 * value - 1.0)
-
-
 def angles_to_controller(angles):
     """
     Invert :func:`controller_to_angles` exactly where an exact inverse exists.
@@ -115,17 +112,23 @@ def angles_to_controller(angles):
     joint targets to those an in-process run computes from the controller.
     Plain floats: a controller has 4 or 8 values, too few for numpy to pay.
     """
+    if not isinstance(angles, (list, tuple)):
+        angles = np.asarray(angles, dtype=np.float64).tolist()
+    limit = paper.JOINT_LIMIT
     controller = []
-    for angle in np.asarray(angles, dtype=np.float64).tolist():
-        guess = min(max((angle / paper.JOINT_LIMIT + 1.0) / 2.0, 0.0), 1.0)
+    for angle in angles:
+        angle = float(angle)
+        guess = min(max((angle / limit + 1.0) / 2.0, 0.0), 1.0)
         value = guess
         for _ in range(8):
-            mapped = _angle(value)
+            # The cell's mapping (raed_ros.cell.scenarios.joint_targets), operation
+            # for operation.
+            mapped = limit * (2.0 * value - 1.0)
             if mapped == angle:
                 break
             value = math.nextafter(value, math.inf if mapped < angle else -math.inf)
         else:
-            if _angle(value) != angle:
+            if limit * (2.0 * value - 1.0) != angle:
                 value = guess
         controller.append(value)
     return np.array(controller)
@@ -151,22 +154,35 @@ def controller_to_joint_state_bytes(controller, episode_id):
 
 def joint_state_to_controller(msg, controller_dim):
     """Decode a JointState command (typed or serialized); return ``(episode_id, controller)``."""
+    expected = _JOINT_NAMES.get(controller_dim) or joint_names(controller_dim)
+    if isinstance(msg, bytes):
+        known = wire.joint_state_positions(msg, expected)
+        if known is not None:   # the layout every AURORA command has
+            (sec, nanosec), positions = known
+            _check_positions(positions)
+            return stamp_episode(_Stamp(sec, nanosec)), angles_to_controller(positions)
     if isinstance(msg, (bytes, bytearray, memoryview)):
         msg = wire.read_joint_state(msg)
     names = list(msg.name)
     positions = list(msg.position)
-    expected = _JOINT_NAMES.get(controller_dim) or joint_names(controller_dim)
     if len(positions) != len(names):
         raise ValueError(f'JointState has {len(names)} names but {len(positions)} positions')
     if names != expected:
         if sorted(names) != sorted(expected):
             raise ValueError(f'JointState names {names}; expected {expected}')
         positions = [positions[names.index(name)] for name in expected]
+    _check_positions(positions)
+    return stamp_episode(msg.header.stamp), angles_to_controller(positions)
+
+
+_Stamp = collections.namedtuple('_Stamp', 'sec nanosec')
+
+
+def _check_positions(positions):
     if not all(math.isfinite(p) for p in positions):
         raise ValueError('JointState positions contain NaN or infinity')
     if any(abs(p) > paper.JOINT_LIMIT for p in positions):
-        raise ValueError(f'JointState positions outside [-pi, pi]: {positions}')
-    return stamp_episode(msg.header.stamp), angles_to_controller(positions)
+        raise ValueError(f'JointState positions outside [-pi, pi]: {list(positions)}')
 
 
 # --- observation <-> sensor_msgs/Image ---------------------------------------------
@@ -229,7 +245,11 @@ def image_to_observation(msg):
     else:
         dtype = '>f4' if msg.is_bigendian else '<f4'
         observation = pixels.view(dtype).reshape(paper.OBSERVATION_SHAPE).astype(np.float32)
-        if not (observation.min() >= 0.0 and observation.max() <= 1.0):
+        # One pass: as uint32, the floats in [+0, 1] are exactly those <= 1.0's
+        # bits (negatives, -0.0 included, NaN and inf are above), so only a
+        # failing image pays for the detailed check (which lets -0.0 through).
+        if observation.view(np.uint32).max() > _ONE_F32_BITS and \
+                not (observation.min() >= 0.0 and observation.max() <= 1.0):
             if not np.all(np.isfinite(observation)):
                 raise ValueError('Image contains NaN or infinity')
             raise ValueError('Image pixels outside [0, 1]')

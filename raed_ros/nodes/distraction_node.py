@@ -71,7 +71,7 @@ def main(args=None):
     executor.add_node(node)
     try:
         while not stop:
-            runtime.spin_slice(executor, [node.commands])
+            runtime.spin_slice(executor, [node.commands], timeout_s=runtime.SERVE_SLICE_S)
             node.flush()
     finally:
         runtime.finish(node, executor)

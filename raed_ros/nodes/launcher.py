@@ -23,6 +23,8 @@ MAIN_NODE = 'aurora_node'
 SIGINT_GRACE_S = 20.0
 MAIN_GRACE_S = 900.0
 SIGTERM_GRACE_S = 5.0
+# How often wait() looks at the peers and the stop request.
+WAIT_POLL_S = 0.1
 
 
 def module_command(node):
@@ -93,10 +95,13 @@ class ProcessGraph:
         timeout end the wait early with a non-zero status.
         """
         deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        main = self.processes[self.main]
         while True:
-            status = self.processes[self.main].poll()
-            if status is not None:
-                return status
+            try:
+                # Waiting on the main node (not sleeping) returns as soon as it exits.
+                return main.wait(timeout=WAIT_POLL_S)
+            except subprocess.TimeoutExpired:
+                pass
             for name, process in self.processes.items():
                 if name != self.main and process.poll() is not None:
                     self.sink(f'[raed cell] {name} exited with {process.returncode}; '
@@ -107,7 +112,6 @@ class ProcessGraph:
             if deadline is not None and time.monotonic() > deadline:
                 self.sink(f'[raed cell] timed out after {timeout_s} s; stopping the graph')
                 return 124
-            time.sleep(0.1)
 
     def stop(self, hurry=None):
         """

@@ -20,13 +20,22 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 
-# Nodes spin in slices of this many seconds so a stop request is seen promptly.
+# Nodes spin in slices of this many seconds so a stop request is seen promptly
+# (a signal cannot interrupt the executor's wait).
 SPIN_SLICE_S = 0.05
+# The serving loops of the simulator and distraction nodes wait longer: every
+# message and finished chunk wakes them anyway, and an idle wake-up costs
+# ~0.5 ms of CPU here (the executor rebuilds its wait set), which at 20 Hz
+# takes a few percent of a core from the run. A stop takes up to this long.
+SERVE_SLICE_S = 0.25
 # After waking up, wait this long before taking messages: the rest of a burst
 # (a batch of commands, a chunk of results) arrives meanwhile and is taken in
 # one drain, instead of one executor wake-up (~0.3 ms of CPU here) per message.
 # It delays a reply by at most this much.
 BURST_SETTLE_S = 0.002
+# drain() takes at most this many messages of one subscription before turning
+# to the next (a simulator chunk's worth).
+DRAIN_ROUND = 32
 YAML_NULLS = ('null', 'Null', 'NULL', '~')
 RUN_SECTIONS = ('cell', 'training', 'aurora')
 
@@ -168,24 +177,30 @@ def warn_undeclared(node):
         node.get_logger().warning(f'ignoring unknown parameter(s): {", ".join(unknown)}')
 
 
-def drain(subscriptions):
+def drain(subscriptions, round_size=DRAIN_ROUND):
     """
     Take and handle every message already queued on ``subscriptions``; return the count.
 
     The executor costs ~0.25 ms per message in these wheels (it rebuilds its
     wait set on every spin_once); a batch of 256 episodes is 1000+ messages,
     so after each spin the queues are emptied directly, ~0.05 ms a message.
+    Round robin, up to ``round_size`` messages of each subscription per
+    round: a long burst on one topic (a batch of commands) does not hold back
+    the messages of another (the verdicts that let its episodes start).
     """
     taken = 0
-    for subscription in subscriptions:
-        while True:
-            with subscription.handle:
-                result = subscription.handle.take_message(subscription.msg_type,
-                                                          subscription.raw)
-            if result is None:
-                break
-            subscription.callback(result[0])
-            taken += 1
+    active = list(subscriptions)
+    while active:
+        for subscription in list(active):
+            for _ in range(round_size):
+                with subscription.handle:
+                    result = subscription.handle.take_message(subscription.msg_type,
+                                                              subscription.raw)
+                if result is None:
+                    active.remove(subscription)
+                    break
+                subscription.callback(result[0])
+                taken += 1
     return taken
 
 

@@ -125,6 +125,9 @@ class SimulatorNode(Node):
         for episode_id, distraction in verdicts:
             if episode_id not in self.done and episode_id not in self.in_flight:
                 self.verdicts[episode_id] = distraction
+        # Start what these verdicts made ready now rather than after the
+        # rest of the queues (the commands of the batch) are taken.
+        self.submit_ready()
 
     def ready_episodes(self):
         """Return the pending episode ids whose verdict is known or not needed, in order."""
@@ -148,6 +151,10 @@ class SimulatorNode(Node):
     def step(self):
         """Publish the chunks that finished, then start the episodes that are ready."""
         self.publish_finished()
+        self.submit_ready()
+
+    def submit_ready(self):
+        """Start the ready episodes: full chunks, or smaller ones while a worker is idle."""
         if not self.pending:
             return
         ready = self.ready_episodes()
@@ -215,9 +222,9 @@ def main(args=None):
     executor.add_node(node)
     try:
         node.settle(executor)
-        subscriptions = [node.command_sub, node.clean_sub, node.distraction_sub]
+        subscriptions = [node.distraction_sub, node.command_sub, node.clean_sub]
         while not stop:
-            runtime.spin_slice(executor, subscriptions)
+            runtime.spin_slice(executor, subscriptions, timeout_s=runtime.SERVE_SLICE_S)
             node.step()
     finally:
         node.close()

@@ -249,6 +249,32 @@ def read_joint_state(data):
     return _parse(data, JointState, _read_joint_state)
 
 
+def joint_state_positions(data, names):
+    """
+    Return ``(stamp, positions)`` of bytes exactly as :func:`joint_state` writes them, else None.
+
+    The commands of a batch all share one layout: empty frame_id, these
+    ``names``, as many positions, empty velocity and effort. Bytes that are
+    that layout byte for byte, but for stamp and positions, read as a
+    fixed-offset struct; anything else (None) goes to :func:`read_joint_state`.
+    """
+    layout = _joint_state_layout(tuple(names))
+    fields, positions, size = layout
+    if not isinstance(data, bytes) or len(data) != size or not data.startswith(_HEADER) \
+            or not data.startswith(fields, _ORIGIN + _STAMP.size) \
+            or not data.endswith(_EMPTY_SEQUENCES):
+        return None
+    return (_STAMP.unpack_from(data, _ORIGIN),
+            positions.unpack_from(data, _ORIGIN + _STAMP.size + len(fields)))
+
+
+@functools.lru_cache(maxsize=16)
+def _joint_state_layout(names):
+    fields = _joint_state_fields(names)
+    size = _ORIGIN + _STAMP.size + len(fields) + 8 * len(names) + len(_EMPTY_SEQUENCES)
+    return fields, struct.Struct(f'<{len(names)}d'), size
+
+
 def read_header(data, msg_type):
     """Return only the ``header`` of a serialized message of a type that starts with one."""
     def read(data):
@@ -278,7 +304,42 @@ def _image_fields(frame_id, height, width, encoding, is_bigendian, step, size):
     return _after_stamp(writer)
 
 
+# Images of one camera share everything between stamp and pixels: the bytes
+# of that part seen before -> (its fields, where the pixels start). Bounded.
+_IMAGE_LAYOUTS = {}
+
+
+def _read_known_image(data):
+    """Read an Image whose bytes after the stamp start like one read before; else None."""
+    start = _ORIGIN + _STAMP.size
+    for layout, (fields, size) in _IMAGE_LAYOUTS.items():
+        if data.startswith(layout, start):
+            pixels = memoryview(data)[start + len(layout):]
+            if len(pixels) != size:
+                return None
+            sec, nanosec = _STAMP.unpack_from(data, _ORIGIN)
+            return types.SimpleNamespace(header=types.SimpleNamespace(
+                stamp=types.SimpleNamespace(sec=sec, nanosec=nanosec),
+                frame_id=fields.frame_id), data=pixels, **fields.values)
+    return None
+
+
 def _read_image(data):
+    known = _read_known_image(data)
+    if known is not None:
+        return known
+    image = _read_full_image(data)
+    start = _ORIGIN + _STAMP.size
+    layout = bytes(data[start:len(data) - len(image.data)])
+    if len(_IMAGE_LAYOUTS) < _KNOWN_BLOCKS_MAX:
+        values = {name: getattr(image, name)
+                  for name in ('height', 'width', 'encoding', 'is_bigendian', 'step')}
+        _IMAGE_LAYOUTS[layout] = (types.SimpleNamespace(
+            frame_id=image.header.frame_id, values=values), len(image.data))
+    return image
+
+
+def _read_full_image(data):
     header, position = _header(data)
     position += -position % 4
     height, width = _U32_PAIR.unpack_from(data, position)
