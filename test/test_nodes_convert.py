@@ -159,9 +159,9 @@ def test_batch_and_single_statuses_mix_in_one_message():
     msg = convert.distractions_to_message(batch, 'table')
     msg.status += convert.distraction_to_message(single[1], single[0], 'table').status
     assert convert.message_to_distractions(msg, Distraction) == batch + [single]
+    # A command sent twice gets its verdict twice; the message is still good.
     msg.status += convert.distraction_to_message(None, 2, 'table').status
-    with pytest.raises(ValueError, match='two verdicts'):
-        convert.message_to_distractions(msg, Distraction)
+    assert convert.message_to_distractions(msg, Distraction)[-1] == (2, None)
 
 
 @pytest.mark.parametrize('key, value, reason', [

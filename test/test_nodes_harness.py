@@ -134,3 +134,25 @@ def test_children_are_killed_even_when_they_ignore_signals(ros_world, monkeypatc
     graph.stop()
     assert graph.processes['aurora_node'].poll() is not None
     assert os.environ['ROS_DOMAIN_ID'] == str(ros_world.domain_id)
+
+
+def test_peers_run_at_lower_priority_each_node_in_its_own_process_group(ros_world):
+    report = [sys.executable, '-c',
+              'import os, time\n'
+              'time.sleep(0.5)\n'     # the launcher lowers a peer's priority after starting it
+              'print("id", os.getpid(), os.getpgid(0), os.getsid(0), os.nice(0), flush=True)\n']
+    graph = ros_world.launch({'simulator_node': report, 'aurora_node': report})
+    assert graph.wait(30) == 0
+    ros_world.spin_until(lambda: sum('] id ' in line for line in ros_world.lines) == 2, 10,
+                         'both children to report')
+    reported = {}
+    for line in ros_world.lines:
+        if '] id ' in line:
+            name = line[1:line.index(']')]
+            reported[name] = [int(v) for v in line.split('] id ')[1].split()]
+    ours = os.nice(0)
+    for name, (pid, group, session, niceness) in reported.items():
+        assert group == pid                 # its own group: a terminal's Ctrl-C skips it
+        assert session == os.getsid(0)      # our session: niceness works across nodes
+        expected = ours if name == 'aurora_node' else min(ours + launcher.PEER_NICENESS, 19)
+        assert niceness == expected, name

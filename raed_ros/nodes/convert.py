@@ -337,8 +337,9 @@ def message_to_distractions(msg, distraction_cls):
     value per episode) and ``distraction`` statuses (one episode, a value per
     field). A ``distraction`` status without an ``episode`` value takes the
     header's stamp, which is only unambiguous in an array of one status. Any
-    bad status or value makes the whole message bad (``ValueError``), and so
-    does an episode given twice.
+    bad status or value makes the whole message bad (``ValueError``). An
+    episode may appear twice (a client sent its command twice; the draw is
+    the same both times).
     """
     if isinstance(msg, (bytes, bytearray, memoryview)):
         msg = wire.read_diagnostic_array(msg)
@@ -353,8 +354,6 @@ def message_to_distractions(msg, distraction_cls):
         else:
             raise ValueError(f'status {index}: named {status.name!r}, expected '
                              f'{DISTRACTION_BATCH_STATUS!r} or {DISTRACTION_STATUS!r}')
-    if len({episode_id for episode_id, _ in verdicts}) != len(verdicts):
-        raise ValueError('an episode has two verdicts in one message')
     return verdicts
 
 

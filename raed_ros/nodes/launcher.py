@@ -2,10 +2,19 @@
 Start the node graph as separate processes and stop every one of them.
 
 There is no launch_ros here, so ``raed cell``, the benchmark and the tests use
-:class:`ProcessGraph`: each node is a child process in its own session (a
-terminal's Ctrl-C reaches only us, and we stop the children in order),
+:class:`ProcessGraph`: each node is a child process in its own process group
+(a terminal's Ctrl-C reaches only us, and we stop the children in order),
 its output streamed line by line with the node's name in front. Stopping
 sends SIGINT (the AURORA node checkpoints), then SIGTERM, then SIGKILL.
+
+The peers of the main node (simulator, distraction) run at a lower CPU
+priority (``PEER_NICENESS``). They start together with the AURORA node, and
+on a small machine the simulator's workers booting took CPU from the AURORA
+node's own start-up (importing torch, building the search), which is what the
+run waits for; the peers are ready seconds before it anyway. While episodes
+run, the AURORA node mostly waits, so the workers keep the cores. The
+children stay in our session (a new session per child would also be a new
+scheduling group, where niceness does not reach).
 """
 
 import os
@@ -23,6 +32,8 @@ MAIN_NODE = 'aurora_node'
 SIGINT_GRACE_S = 20.0
 MAIN_GRACE_S = 900.0
 SIGTERM_GRACE_S = 5.0
+# Niceness added to the peers of the main node (0: same priority as the main node).
+PEER_NICENESS = 10
 # How often wait() looks at the peers and the stop request.
 WAIT_POLL_S = 0.1
 
@@ -55,15 +66,26 @@ def child_environment(extra=None):
     return env
 
 
+def _lower_priority(pid, niceness):
+    """Add ``niceness`` to a child's; its own children (workers) inherit it."""
+    try:
+        current = os.getpriority(os.PRIO_PROCESS, pid)
+        os.setpriority(os.PRIO_PROCESS, pid, min(current + niceness, 19))
+    except OSError:
+        pass   # gone already, or not allowed: it runs at our priority
+
+
 class ProcessGraph:
     """A set of node processes that start together and always stop together."""
 
-    def __init__(self, commands, env=None, sink=None, main=MAIN_NODE):
+    def __init__(self, commands, env=None, sink=None, main=MAIN_NODE,
+                 peer_niceness=None):
         """``commands`` maps node name -> argv; ``sink(line)`` receives their output."""
         self.commands = dict(commands)
         self.env = child_environment(env)
         self.sink = sink or (lambda line: print(line, flush=True))
         self.main = main
+        self.peer_niceness = PEER_NICENESS if peer_niceness is None else peer_niceness
         self.hurry = None        # callable: True once a second stop request came
         self.processes = {}
         self._threads = []
@@ -74,8 +96,10 @@ class ProcessGraph:
         for name in order:
             process = subprocess.Popen(
                 self.commands[name], env=self.env, stdout=subprocess.PIPE,
-                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, start_new_session=True)
+                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, process_group=0)
             self.processes[name] = process
+            if name != self.main and self.peer_niceness:
+                _lower_priority(process.pid, self.peer_niceness)
             self.sink(f'[raed cell] started {name} (pid {process.pid})')
             thread = threading.Thread(target=self._pump, args=(name, process), daemon=True)
             thread.start()
