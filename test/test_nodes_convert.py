@@ -318,3 +318,19 @@ def test_a_chunk_cloud_with_split_or_unstamped_episodes_is_refused():
     empty.width, empty.row_step, empty.data = 0, 0, b''
     with pytest.raises(ValueError, match='no points'):
         convert.cloud_to_ground_truths(empty, GroundTruth)
+
+
+def test_a_chunk_of_mixed_shapes_encodes_like_one_episode_at_a_time():
+    from raed_ros.cell import GroundTruth, run_episode
+    truths = _chunk_truths()
+    arrangement = run_episode('object_arrangement', np.full(8, 0.4)).ground_truth
+    mixed = truths[:2] + [(99, arrangement)]           # 1 object + 100 samples, 2 + 0
+    decoded = convert.cloud_to_ground_truths(convert.ground_truths_to_cloud(mixed, 't'),
+                                             GroundTruth)
+    assert [e for e, _ in decoded] == [40, 7, 99]
+    assert decoded[2][1].trajectory is None
+    assert np.array_equal(decoded[2][1].final_positions, arrangement.final_positions)
+    assert np.array_equal(decoded[2][1].moved, arrangement.moved)
+    same = convert.ground_truths_to_cloud(truths, 't')           # the one-shape fast path
+    rows = b''.join(bytes(convert.ground_truths_to_cloud([item], 't').data) for item in truths)
+    assert bytes(same.data) == rows

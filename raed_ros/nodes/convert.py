@@ -477,15 +477,49 @@ def _chunk_rows(truths):
     truths = list(truths)
     if not truths:
         raise ValueError('truths: expected at least one (episode id, ground truth)')
-    parts = []
-    for episode_id, truth in truths:
-        rows = _ground_truth_rows(truth, GROUND_TRUTH_CHUNK_DTYPE)
-        rows['episode_sec'], rows['episode_nanosec'] = _wire_stamp(episode_id)
-        parts.append(rows)
-    # Joined as bytes: np.concatenate would drop the dtype's padding (itemsize 29).
-    rows = np.frombuffer(b''.join(rows.tobytes() for rows in parts),
-                         dtype=GROUND_TRUTH_CHUNK_DTYPE)
-    return _wire_stamp(truths[0][0]), rows
+    stamps = [_wire_stamp(episode_id) for episode_id, _ in truths]
+    shapes = {_rows_shape(truth) for _, truth in truths}
+    if len(shapes) == 1:
+        rows = _same_shape_rows([truth for _, truth in truths], *shapes.pop(), stamps)
+    else:
+        parts = []
+        for (sec, nanosec), (_, truth) in zip(stamps, truths):
+            part = _ground_truth_rows(truth, GROUND_TRUTH_CHUNK_DTYPE)
+            part['episode_sec'], part['episode_nanosec'] = sec, nanosec
+            parts.append(part.tobytes())
+        # Joined as bytes: np.concatenate would drop the dtype's padding.
+        rows = np.frombuffer(b''.join(parts), dtype=GROUND_TRUTH_CHUNK_DTYPE)
+    return stamps[0], rows
+
+
+def _rows_shape(truth):
+    samples = 0 if truth.trajectory is None else len(truth.trajectory)
+    return len(truth.final_positions), samples
+
+
+def _same_shape_rows(truths, objects, samples, stamps):
+    """Rows of episodes with equal row counts, filled a column at a time (one chunk)."""
+    episodes, per_episode = len(truths), objects + samples
+    dtype = GROUND_TRUTH_CHUNK_DTYPE
+    rows = np.frombuffer(bytearray(_rows_template(objects, samples, dtype) * episodes),
+                         dtype=dtype)
+
+    def column(offset, item, width=()):
+        # An (episodes, rows per episode, *width) view of one field of ``rows``.
+        strides = (per_episode * dtype.itemsize, dtype.itemsize) + ((8,) if width else ())
+        return np.ndarray((episodes, per_episode) + width, dtype=item, buffer=rows,
+                          offset=offset, strides=strides)
+    xy = column(0, '<f8', (2,))
+    xy[:, :objects] = np.stack([np.asarray(t.final_positions, dtype=np.float64)
+                                .reshape(objects, 2) for t in truths])
+    if samples:
+        xy[:, objects:] = np.stack([np.asarray(t.trajectory, dtype=np.float64)
+                                    .reshape(samples, 2) for t in truths])
+    column(20, 'u1')[:, :objects] = np.stack([np.asarray(t.moved, dtype=bool) for t in truths])
+    sec, nanosec = np.array(stamps, dtype=np.int64).T
+    column(24, '<i4')[:] = sec[:, None]
+    column(28, '<u4')[:] = nanosec[:, None]
+    return rows
 
 
 def _typed_cloud(stamp, frame_id, dtype, rows):
