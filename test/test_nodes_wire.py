@@ -188,4 +188,4 @@ def test_images_of_a_known_layout_read_like_the_first(episodes):
             assert bytes(read.data) == bytes(typed.data)
             with pytest.raises(ValueError):
                 wire.read_image(raw[:-1])     # a known layout, but pixels missing
-    assert len(wire._IMAGE_LAYOUTS) <= wire._KNOWN_BLOCKS_MAX
+    assert len(wire._IMAGE_BLOCKS) <= wire._KNOWN_BLOCKS_MAX

@@ -444,13 +444,13 @@ def ground_truth_to_cloud(ground_truth, episode_id, frame_id):
     separately (:func:`distractions_to_message`).
     """
     return _typed_cloud(_wire_stamp(episode_id), frame_id, GROUND_TRUTH_DTYPE,
-                        _ground_truth_rows(ground_truth, GROUND_TRUTH_DTYPE))
+                        _rows([ground_truth], GROUND_TRUTH_DTYPE))
 
 
 def ground_truth_to_cloud_bytes(ground_truth, episode_id, frame_id):
     """Return :func:`ground_truth_to_cloud` serialized."""
     return _cloud_bytes(_wire_stamp(episode_id), frame_id, GROUND_TRUTH_DTYPE,
-                        _ground_truth_rows(ground_truth, GROUND_TRUTH_DTYPE))
+                        _rows([ground_truth], GROUND_TRUTH_DTYPE))
 
 
 def ground_truths_to_cloud(truths, frame_id):
@@ -478,17 +478,14 @@ def _chunk_rows(truths):
     if not truths:
         raise ValueError('truths: expected at least one (episode id, ground truth)')
     stamps = [_wire_stamp(episode_id) for episode_id, _ in truths]
-    shapes = {_rows_shape(truth) for _, truth in truths}
-    if len(shapes) == 1:
-        rows = _same_shape_rows([truth for _, truth in truths], *shapes.pop(), stamps)
+    values = [truth for _, truth in truths]
+    if len({_rows_shape(truth) for truth in values}) == 1:
+        rows = _rows(values, GROUND_TRUTH_CHUNK_DTYPE, stamps)
     else:
-        parts = []
-        for (sec, nanosec), (_, truth) in zip(stamps, truths):
-            part = _ground_truth_rows(truth, GROUND_TRUTH_CHUNK_DTYPE)
-            part['episode_sec'], part['episode_nanosec'] = sec, nanosec
-            parts.append(part.tobytes())
         # Joined as bytes: np.concatenate would drop the dtype's padding.
-        rows = np.frombuffer(b''.join(parts), dtype=GROUND_TRUTH_CHUNK_DTYPE)
+        rows = np.frombuffer(b''.join(_rows([truth], GROUND_TRUTH_CHUNK_DTYPE, [stamp])
+                                      .tobytes() for truth, stamp in zip(values, stamps)),
+                             dtype=GROUND_TRUTH_CHUNK_DTYPE)
     return stamps[0], rows
 
 
@@ -497,10 +494,17 @@ def _rows_shape(truth):
     return len(truth.final_positions), samples
 
 
-def _same_shape_rows(truths, objects, samples, stamps):
-    """Rows of episodes with equal row counts, filled a column at a time (one chunk)."""
+def _rows(truths, dtype, stamps=None):
+    """
+    Return the ground-truth rows of episodes of one shape, filled a column at a time.
+
+    ``stamps`` (one per episode) fill ``episode_sec`` / ``episode_nanosec`` of
+    the chunk dtype. The rows start as a copy of the template's bytes:
+    ndarray.copy() of a dtype with padding may leave the padding
+    uninitialised, and the padding goes on the wire.
+    """
+    objects, samples = _rows_shape(truths[0])
     episodes, per_episode = len(truths), objects + samples
-    dtype = GROUND_TRUTH_CHUNK_DTYPE
     rows = np.frombuffer(bytearray(_rows_template(objects, samples, dtype) * episodes),
                          dtype=dtype)
 
@@ -516,9 +520,10 @@ def _same_shape_rows(truths, objects, samples, stamps):
         xy[:, objects:] = np.stack([np.asarray(t.trajectory, dtype=np.float64)
                                     .reshape(samples, 2) for t in truths])
     column(20, 'u1')[:, :objects] = np.stack([np.asarray(t.moved, dtype=bool) for t in truths])
-    sec, nanosec = np.array(stamps, dtype=np.int64).T
-    column(24, '<i4')[:] = sec[:, None]
-    column(28, '<u4')[:] = nanosec[:, None]
+    if stamps is not None:
+        sec, nanosec = np.array(stamps, dtype=np.int64).T
+        column(24, '<i4')[:] = sec[:, None]
+        column(28, '<u4')[:] = nanosec[:, None]
     return rows
 
 
@@ -546,22 +551,6 @@ def _xy(rows):
     """Return the (N, 2) float64 view of the ``x``, ``y`` fields of ground-truth rows."""
     return np.ndarray((len(rows), 2), dtype='<f8', buffer=rows,
                       strides=(rows.dtype.itemsize, 8))
-
-
-def _ground_truth_rows(ground_truth, dtype):
-    positions = np.asarray(ground_truth.final_positions, dtype=np.float64).reshape(-1, 2)
-    trajectory = np.zeros((0, 2)) if ground_truth.trajectory is None else np.asarray(
-        ground_truth.trajectory, dtype=np.float64).reshape(-1, 2)
-    objects = len(positions)
-    # A copy of the template's bytes: ndarray.copy() of a dtype with padding
-    # may leave the padding uninitialised, and the padding goes on the wire.
-    rows = np.frombuffer(bytearray(_rows_template(objects, len(trajectory), dtype)),
-                         dtype=dtype)
-    xy = _xy(rows)
-    xy[:objects] = positions
-    xy[objects:] = trajectory
-    rows['moved'][:objects] = np.asarray(ground_truth.moved, dtype=bool)
-    return rows
 
 
 @functools.lru_cache(maxsize=16)

@@ -6,7 +6,7 @@ For every controller target it sees, it draws the episode's distraction with
 the in-process runner does, and publishes the verdict (also "none") so the
 simulator knows what to apply. With probability ``stochasticity`` (the
 environment stochasticity) an episode gets a DI. The commands of a batch
-arrive as a burst: it answers them a few dozen per message (one status per
+arrive as a burst: it answers them a few dozen per message (one value per
 episode), since each message costs more than its content.
 It reads only the stamp of each (serialized) command and publishes
 serialized verdicts (:mod:`raed_ros.nodes.wire`).

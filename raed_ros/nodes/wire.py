@@ -132,10 +132,11 @@ def _sequence(data, position, item_size):
     return memoryview(data)[position:end], end
 
 
-# Constant parts seen before (joint names, point fields): their bytes -> parsed
-# value. A stream of one node's messages repeats the same few, so matching the
-# bytes replaces parsing them field by field. Bounded: foreign senders cannot grow it.
-_NAME_BLOCKS, _FIELD_BLOCKS = {}, {}
+# Constant parts seen before (joint names, point fields, an image's fields between
+# stamp and pixels): their bytes -> parsed value. A stream of one node's messages
+# repeats the same few, so matching the bytes replaces parsing them field by
+# field. Bounded: foreign senders cannot grow it.
+_NAME_BLOCKS, _FIELD_BLOCKS, _IMAGE_BLOCKS = {}, {}, {}
 _KNOWN_BLOCKS_MAX = 16
 
 
@@ -304,52 +305,27 @@ def _image_fields(frame_id, height, width, encoding, is_bigendian, step, size):
     return _after_stamp(writer)
 
 
-# Images of one camera share everything between stamp and pixels: the bytes
-# of that part seen before -> (its fields, where the pixels start). Bounded.
-_IMAGE_LAYOUTS = {}
-
-
-def _read_known_image(data):
-    """Read an Image whose bytes after the stamp start like one read before; else None."""
-    start = _ORIGIN + _STAMP.size
-    for layout, (fields, size) in _IMAGE_LAYOUTS.items():
-        if data.startswith(layout, start):
-            pixels = memoryview(data)[start + len(layout):]
-            if len(pixels) != size:
-                return None
-            sec, nanosec = _STAMP.unpack_from(data, _ORIGIN)
-            return types.SimpleNamespace(header=types.SimpleNamespace(
-                stamp=types.SimpleNamespace(sec=sec, nanosec=nanosec),
-                frame_id=fields.frame_id), data=pixels, **fields.values)
-    return None
-
-
 def _read_image(data):
-    known = _read_known_image(data)
-    if known is not None:
-        return known
-    image = _read_full_image(data)
-    start = _ORIGIN + _STAMP.size
-    layout = bytes(data[start:len(data) - len(image.data)])
-    if len(_IMAGE_LAYOUTS) < _KNOWN_BLOCKS_MAX:
-        values = {name: getattr(image, name)
-                  for name in ('height', 'width', 'encoding', 'is_bigendian', 'step')}
-        _IMAGE_LAYOUTS[layout] = (types.SimpleNamespace(
-            frame_id=image.header.frame_id, values=values), len(image.data))
-    return image
+    sec, nanosec = _STAMP.unpack_from(data, _ORIGIN)
+    # Everything between stamp and pixel count is the same for one camera's stream.
+    (frame_id, height, width, encoding, is_bigendian, step), position = _known_block(
+        data, _ORIGIN + _STAMP.size, _IMAGE_BLOCKS, _read_image_layout)
+    pixels, _ = _sequence(data, position, 1)
+    header = types.SimpleNamespace(stamp=types.SimpleNamespace(sec=sec, nanosec=nanosec),
+                                   frame_id=frame_id)
+    return types.SimpleNamespace(header=header, height=height, width=width,
+                                 encoding=encoding, is_bigendian=is_bigendian, step=step,
+                                 data=pixels)
 
 
-def _read_full_image(data):
-    header, position = _header(data)
+def _read_image_layout(data, position):
+    frame_id, position = _string(data, position)
     position += -position % 4
     height, width = _U32_PAIR.unpack_from(data, position)
     encoding, position = _string(data, position + 8)
     is_bigendian = data[position]
     step, position = _u32(data, position + 1)
-    pixels, _ = _sequence(data, position, 1)
-    return types.SimpleNamespace(header=header, height=height, width=width,
-                                 encoding=encoding, is_bigendian=is_bigendian, step=step,
-                                 data=pixels)
+    return (frame_id, height, width, encoding, is_bigendian, step), position
 
 
 def read_image(data):
