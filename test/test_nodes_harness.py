@@ -8,38 +8,61 @@ that are always stopped (SIGINT, SIGTERM, SIGKILL). Other test modules import
 these helpers; the two tests here check the harness itself.
 """
 
+import fcntl
 import os
 import random
+import subprocess
 import sys
+import tempfile
 import time
 
 import pytest
-from raed_ros.nodes import launcher
+from raed_ros.nodes import launcher, middleware
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 
 # Domain ids usable on Linux without port clashes (ROS 2 docs: 0-101).
 DOMAIN_IDS = range(1, 101)
+# One lock file per domain id, shared by every test process on the machine, so
+# concurrent runs (two checkouts, pytest-xdist) never share a domain.
+DOMAIN_LOCKS = os.path.join(tempfile.gettempdir(), 'raed_ros_test_domains')
 _used_domains = set()
 # A test's children get this long to exit cleanly at teardown before SIGTERM / SIGKILL.
 TEARDOWN_GRACE_S = 15.0
 
 
-def fresh_domain_id():
-    """Return a domain id not used before in this test session, chosen at random."""
-    free = [d for d in DOMAIN_IDS if d not in _used_domains]
-    domain_id = random.SystemRandom().choice(free)
-    _used_domains.add(domain_id)
-    return domain_id
+def claim_domain_id():
+    """
+    Return ``(domain_id, lock)``: a domain no other test process holds now.
+
+    The id is held through an exclusive ``flock`` on its lock file until
+    ``lock`` is closed (or the process dies, which releases it). Ids this
+    process used before are avoided while others are free, so a late DDS
+    packet of an earlier test cannot reach a later one.
+    """
+    os.makedirs(DOMAIN_LOCKS, exist_ok=True)
+    candidates = list(DOMAIN_IDS)
+    random.SystemRandom().shuffle(candidates)
+    candidates.sort(key=lambda d: d in _used_domains)
+    for domain_id in candidates:
+        lock = open(os.path.join(DOMAIN_LOCKS, f'{domain_id}.lock'), 'w')
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            lock.close()
+            continue
+        _used_domains.add(domain_id)
+        return domain_id, lock
+    pytest.fail(f'every ROS domain id in {DOMAIN_IDS} is held by another test process')
 
 
 class RosWorld:
     """A private domain, its environment for child processes and an rclpy context."""
 
     def __init__(self, tmp_path):
-        """Pick the domain and prepare the log directory."""
-        self.domain_id = fresh_domain_id()
+        """Claim a domain and prepare the log directory."""
+        self.domain_id, self._domain_lock = claim_domain_id()
         self.log_dir = tmp_path / 'ros_log'
         self.log_dir.mkdir()
         self.env = {'ROS_DOMAIN_ID': str(self.domain_id),
@@ -51,7 +74,8 @@ class RosWorld:
         self.lines = []
 
     def start(self):
-        """Initialise rclpy in this world's domain."""
+        """Initialise rclpy in this world's domain, with the nodes' middleware profile."""
+        middleware.use_batch_profile()
         rclpy.init(context=self.context, domain_id=self.domain_id)
         self.executor = SingleThreadedExecutor(context=self.context)
         return self
@@ -91,6 +115,7 @@ class RosWorld:
             self.executor.shutdown(timeout_sec=1.0)
         if self.context.ok():
             rclpy.shutdown(context=self.context)
+        self._domain_lock.close()
 
 
 @pytest.fixture
@@ -117,6 +142,18 @@ def test_each_world_has_its_own_domain(tmp_path):
     first, second = RosWorld(tmp_path / 'a'), RosWorld(tmp_path / 'b')
     assert first.domain_id != second.domain_id
     assert first.env['ROS_LOG_DIR'] != second.env['ROS_LOG_DIR']
+    probe = subprocess.run(
+        [sys.executable, '-c',
+         'import fcntl, sys\n'
+         'lock = open(sys.argv[1], "w")\n'
+         'try:\n'
+         '    fcntl.flock(lock, fcntl.LOCK_EX | fcntl.LOCK_NB)\n'
+         'except OSError:\n'
+         '    sys.exit(3)\n',
+         os.path.join(DOMAIN_LOCKS, f'{first.domain_id}.lock')], timeout=30)
+    assert probe.returncode == 3        # another process cannot claim a held domain
+    first._domain_lock.close()
+    second._domain_lock.close()
 
 
 def test_children_are_killed_even_when_they_ignore_signals(ros_world, monkeypatch):
