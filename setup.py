@@ -18,6 +18,9 @@ setup(
     ],
     package_data={PACKAGE: ['config/*.yaml']},
     install_requires=['setuptools'],
+    # `raed experiment --executor ray`: runs as Ray tasks on a cluster (README, "Sweeps on a
+    # cluster"). The tests install it through requirements.txt.
+    extras_require={'ray': ['ray==2.60.0']},
     zip_safe=True,
     maintainer='raed_ros maintainers',
     maintainer_email='maintainers@raed-ros.org',

@@ -48,6 +48,13 @@ def add_arguments(parser):
                         help='torch threads per run (default: cores // jobs, at least 1)')
     parser.add_argument('--via', choices=('inprocess', 'graph'), default='inprocess',
                         help='run in-process (default) or through the ROS graph (raed cell)')
+    parser.add_argument('--executor', choices=('local', 'ray'), default='local',
+                        help='run the runs as local child processes (default) or as Ray '
+                        'tasks (pip install .[ray]; the sweep folder must be on a file '
+                        'system every Ray node sees)')
+    parser.add_argument('--address', metavar='HOST:PORT',
+                        help='with --executor ray: the head of a running Ray cluster '
+                        '(default: start a local Ray instance for this sweep)')
     parser.add_argument('--iterations', type=int, help='override aurora.iterations')
     parser.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
                         help='override a run parameter, e.g. aurora.target_size=500 '
@@ -166,13 +173,11 @@ def run_sweep(args):
     session = {'argv': ['raed', 'experiment'] + sys.argv[2:] if _called_as_cli() else None,
                'started': datetime.datetime.now(datetime.timezone.utc).isoformat(),
                'jobs': args.jobs, 'threads': threads, 'via': args.via,
+               'executor': getattr(args, 'executor', 'local'),
                'runs_started': len(tasks), 'code': _code_version()}
     outcomes = {}
     try:
-        outcomes = scheduler.run_tasks(tasks, args.jobs, done_runs=skipped,
-                                       done_iterations=skipped_iterations,
-                                       total_runs=len(jobs),
-                                       groups=scheduler.core_groups(args.jobs, threads))
+        outcomes = _execute(args, tasks, threads, skipped, skipped_iterations, len(jobs))
     finally:
         session['wall_s'] = time.monotonic() - started
         session['runs'] = {name: {'returncode': o.returncode, 'process_wall_s': o.wall_s}
@@ -185,6 +190,20 @@ def run_sweep(args):
               f'(logs in {out / "logs"}); call again to retry them', file=sys.stderr)
         return 1
     return 0
+
+
+def _execute(args, tasks, threads, skipped, skipped_iterations, total_runs):
+    # One call of the chosen executor; both return outcomes by run name.
+    if getattr(args, 'executor', 'local') == 'ray':
+        from raed_ros.experiment import ray_executor
+        return ray_executor.run_tasks(tasks, threads, address=args.address,
+                                      done_runs=skipped, done_iterations=skipped_iterations,
+                                      total_runs=total_runs)
+    if getattr(args, 'address', None):
+        raise ValueError('--address: only with --executor ray')
+    return scheduler.run_tasks(tasks, args.jobs, done_runs=skipped,
+                               done_iterations=skipped_iterations, total_runs=total_runs,
+                               groups=scheduler.core_groups(args.jobs, threads))
 
 
 def _code_version():
