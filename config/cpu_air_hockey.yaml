@@ -24,6 +24,12 @@
       target_size: 1000
       l_alpha: 4.0e-05
       l_rescale_on_training: true
+    cell:
+      # Servo gain 0.3 rad/s per rad (Table 5 gives none): the lab's AURORA air-hockey
+      # arm, and the gain whose scene matches the paper's description (docs/CELL.md,
+      # "Servo gain of the air-hockey cell"; `raed bench scene`). The object
+      # arrangement keeps CellConfig's 5 (its 5 s stages need a servo that settles).
+      servo_gain: 0.3
     training:
       max_train_samples: 512
       max_epochs: 10

@@ -21,6 +21,12 @@
       # L follows each retrained BD space's scale: 20 iterations are too few for the
       # per-iteration control alone (docs/AURORA.md).
       l_rescale_on_training: true
+    cell:
+      # Servo gain 0.3 rad/s per rad (Table 5 gives none): the lab's AURORA air-hockey
+      # arm, and the gain whose scene matches the paper's description (docs/CELL.md,
+      # "Servo gain of the air-hockey cell"; `raed bench scene`). The object
+      # arrangement keeps CellConfig's 5 (its 5 s stages need a servo that settles).
+      servo_gain: 0.3
     training:
       # Table 4 allows 5000 epochs on the whole collection; RAED-LARGE (Table 3) costs
       # ~9 ms per sample and epoch on one core here, so each training sees at most 512

@@ -15,3 +15,9 @@
       crossover_rate: 0.1
       eta_mutation: 15.0
       eta_crossover: 15.0
+    cell:
+      # Servo gain 0.3 rad/s per rad (Table 5 gives none): the lab's AURORA air-hockey
+      # arm, and the gain whose scene matches the paper's description (docs/CELL.md,
+      # "Servo gain of the air-hockey cell"; `raed bench scene`). The object
+      # arrangement keeps CellConfig's 5 (its 5 s stages need a servo that settles).
+      servo_gain: 0.3

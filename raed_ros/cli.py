@@ -22,6 +22,7 @@ BENCHMARKS = {
     'train': ('raed_ros.bench.train', 'seconds per training epoch, fast path vs float32'),
     'search': ('raed_ros.bench.search', 'collection add / rebuild cost and search share'),
     'graph': ('raed_ros.bench.graph', 'ROS graph overhead over the in-process run'),
+    'scene': ('raed_ros.bench.scene', 'air-hockey scene statistics per servo gain'),
 }
 
 

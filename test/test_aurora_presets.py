@@ -5,6 +5,7 @@ import pathlib
 import pytest
 
 from raed_ros import paper, run_config
+from raed_ros.cell.config import AIR_HOCKEY_SERVO_GAIN, CellConfig
 
 CONFIG = pathlib.Path(__file__).resolve().parents[1] / 'config'
 
@@ -46,3 +47,14 @@ def test_cpu_presets_reduce_the_budget_but_keep_the_operators(scenario):
     # The presets' training is made to learn within its cap (docs/RESULTS.md).
     assert config.training.max_epochs <= 20 and config.training.init_output_bias
     assert aurora.l_rescale_on_training
+
+
+@pytest.mark.parametrize('name, gain', [
+    ('paper_air_hockey', AIR_HOCKEY_SERVO_GAIN), ('cpu_air_hockey', AIR_HOCKEY_SERVO_GAIN),
+    ('default', AIR_HOCKEY_SERVO_GAIN), ('paper_object_arrangement', CellConfig().servo_gain),
+    ('cpu_object_arrangement', CellConfig().servo_gain)])
+def test_presets_use_their_scenarios_servo_gain(name, gain):
+    # docs/CELL.md: 0.3 for air hockey (the calibration), 5 for the 5 s stages.
+    config = run_config.load(CONFIG / f'{name}.yaml')
+    assert config.cell.servo_gain == gain
+    assert (gain == AIR_HOCKEY_SERVO_GAIN) == (config.scenario == 'air_hockey')

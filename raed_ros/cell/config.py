@@ -12,6 +12,13 @@ import math
 
 from raed_ros import paper
 
+# The air-hockey presets' servo gain (config/*air_hockey.yaml, config/default.yaml):
+# the lab's AURORA air-hockey arm sets motor speed = 0.3 x angle error, and at 0.3 the
+# scene matches the paper's description (limited variability of the non-random
+# puck's trajectories, table areas frequented mostly by the random puck; measured by
+# `raed bench scene`, docs/CELL.md). Too slow for the object arrangement's 5 s stages.
+AIR_HOCKEY_SERVO_GAIN = 0.3
+
 
 @dataclasses.dataclass(frozen=True)
 class CellConfig:
@@ -22,7 +29,8 @@ class CellConfig:
     # ~0.05 per step at full servo speed, so no tunnelling, and 10 s = 1000 steps.
     hz: int = 100
     # Servo: motor speed = gain x angle error (rad/s per rad). Gain 5 settles a
-    # free joint in ~1 s; 10 wobbles, 1 is too slow for a 5 s stage (docs/CELL.md).
+    # free joint in ~1 s; 1 is too slow for a 5 s stage (docs/CELL.md). This default
+    # is the object arrangement's; the air-hockey presets set AIR_HOCKEY_SERVO_GAIN.
     servo_gain: float = 5.0
     # Constraint / contact solver iterations (Chipmunk's default; Box2D uses 8
     # velocity + 3 position iterations). Fewer iterations change which
