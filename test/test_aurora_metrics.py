@@ -77,3 +77,50 @@ def test_observation_checks():
     assert 'NaN' in ground_truth.observation_problem(image)
     assert '[0, 1]' in ground_truth.observation_problem(np.full((40, 40), 1.5))
     assert 'numeric' in ground_truth.observation_problem([['a']])
+
+
+def _curve(final, early_slope, iterations=60, settle_at=None):
+    """A synthetic curve that rises linearly and then (optionally) stays flat."""
+    it = np.arange(1, iterations + 1)
+    settle_at = iterations if settle_at is None else settle_at
+    return it, np.where(it < settle_at, final - early_slope * (settle_at - it), final)
+
+
+def test_a_run_that_settled_before_its_last_fifth_has_converged():
+    it, diversity = _curve(1.2, 0.01, settle_at=40)
+    _, size = _curve(1000.0, 20.0, settle_at=45)
+    diversity = [d if i % 10 == 0 else None for i, d in zip(it, diversity)]
+    result = metrics.convergence(it, {'diversity': diversity, 'collection_size': size})
+    assert result['converged'] is True and result['window'] == [48, 60]
+    assert result['diversity_change'] == 0.0 and result['collection_size_change'] == 0.0
+    # Measured only every 10 iterations, the value at 40 anchors the window: a run
+    # that settled at 45 still counts, one measured 3.5% low at 40 does not.
+    diversity[39] = 1.2 * 0.965
+    assert metrics.convergence(it, {'diversity': diversity,
+                                    'collection_size': size})['converged'] is False
+
+
+def test_a_run_still_rising_in_its_last_fifth_has_not_converged():
+    # Diversity rising 1.11 -> 1.18 between iterations 40 and 60 (issue 15's probe):
+    # the window [48, 60] holds 50 and 60 and is anchored by 40, the last value
+    # measured before it: 1.11 is 5.9% below the final 1.18.
+    it = np.arange(1, 61)
+    diversity = np.where(it % 10 == 0, 1.11 + (it - 40) * 0.0035, np.nan)
+    size = np.full(60, 1000.0)
+    result = metrics.convergence(it, {'diversity': diversity, 'collection_size': size})
+    assert result['diversity_change'] == pytest.approx(0.07 / 1.18, abs=1e-5)
+    assert result['converged'] is False
+    # The tolerance is a parameter: at 6% the same run counts as converged.
+    assert metrics.convergence(it, {'diversity': diversity, 'collection_size': size},
+                               tolerance=0.06)['converged'] is True
+    # A wandering collection size alone also fails (a dip to 900 in the window).
+    size[52] = 900.0
+    result = metrics.convergence(it, {'diversity': np.full(60, 1.0), 'collection_size': size})
+    assert result['collection_size_change'] == pytest.approx(0.1)
+    assert result['converged'] is False
+
+
+def test_too_short_a_curve_cannot_tell():
+    result = metrics.convergence([1, 2], {'diversity': [None, 1.0], 'collection_size': [5, 5]})
+    assert result['converged'] is None and result['diversity_change'] is None
+    assert metrics.convergence([], {'diversity': []})['converged'] is None

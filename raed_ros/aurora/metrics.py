@@ -74,3 +74,60 @@ def metric_names(scenario):
     """Return every metric column for ``scenario``: clean ones, then as happened."""
     keys = METRIC_KEYS[scenario]
     return keys + tuple(key + AS_HAPPENED for key in keys)
+
+
+# Convergence (issue 15): a run has converged when, over the last CONVERGENCE_SHARE
+# of its iterations, every measured diversity and every collection size lies within
+# CONVERGENCE_TOLERANCE of the run's final value (relative). The window also holds
+# the last value measured before it (metrics are measured every few iterations, so
+# the window's start is bounded by the measurement before it). A sweep that
+# compares unconverged runs compares transients, not outcomes.
+CONVERGENCE_TOLERANCE = 0.03
+CONVERGENCE_SHARE = 0.2
+CURVE_KEYS = ('diversity', 'collection_size')
+
+
+def _largest_relative_change(values):
+    values = np.asarray([v for v in values if v is not None and np.isfinite(v)], dtype=float)
+    if len(values) < 2:
+        return None
+    final = values[-1]
+    if final == 0.0:
+        return 0.0 if np.all(values == 0.0) else float('inf')
+    return float(np.max(np.abs(values - final)) / abs(final))
+
+
+def convergence(iterations, curves, tolerance=CONVERGENCE_TOLERANCE,
+                share=CONVERGENCE_SHARE):
+    """
+    Tell whether a run converged, from its per-iteration curves.
+
+    ``iterations`` (N,) and ``curves`` {name: (N,) values, None / NaN where not
+    measured}, normally CURVE_KEYS. The window is the iterations after
+    ``(1 - share) x`` the last one. Returns ``{'converged', 'tolerance', 'window',
+    name + '_change': largest |value - final| / |final| in the window}``;
+    ``converged`` is None when a curve has fewer than two measured values there
+    (too short a run to tell).
+    """
+    iterations = np.asarray(iterations, dtype=float)
+    result = {'tolerance': tolerance, 'converged': None, 'window': None}
+    if not len(iterations):
+        return result
+    last = float(iterations.max())
+    start = last * (1.0 - share)
+    window = iterations >= start
+    result['window'] = [int(np.ceil(start)), int(last)]
+    verdicts = []
+    for name, values in curves.items():
+        values = np.asarray([np.nan if v is None else v for v in values], dtype=float)
+        measured = np.isfinite(values)
+        inside = window & measured
+        before = np.flatnonzero(~window & measured)
+        if len(before):
+            inside[before[np.argmax(iterations[before])]] = True
+        change = _largest_relative_change(values[inside])
+        result[name + '_change'] = None if change is None else round(change, 5)
+        verdicts.append(None if change is None else change < tolerance)
+    if verdicts and all(v is not None for v in verdicts):
+        result['converged'] = bool(all(verdicts))
+    return result

@@ -229,9 +229,13 @@ class RunRecorder:
                    'stochasticity': float(self.run_config.stochasticity),
                    'seed': int(self.run_config.seed), 'iterations': int(search.iteration),
                    'collection_size': len(search.collection), 'l': search.threshold,
-                   'wall_s': self.wall_s}
+                   'wall_s': self.wall_s,
+                   'precision': training_precision(search.representation,
+                                                   search.last_training)}
         summary.update({k: (None if isinstance(v, float) and math.isnan(v) else v)
                         for k, v in values.items()})
+        summary['convergence'] = convergence_of(self.path('metrics'))
+        summary['converged'] = summary['convergence']['converged']
         text = json.dumps(summary, indent=2) + '\n'
         checkpoint.atomic_write(self.path('summary'), lambda s: s.write(text.encode()))
         return summary
@@ -241,6 +245,78 @@ class RunRecorder:
         if self._own_simulator is not None:
             self._own_simulator.__exit__(None, None, None)
             self._own_simulator = None
+
+
+def read_curves(metrics_path):
+    """
+    Return the run's curves from metrics.csv: iteration, collection size, metrics.
+
+    ``{'iteration': [...], 'collection_size': [...], 'diversity': [...], ...}``, one
+    entry per row, None where a metric was not measured that iteration.
+    """
+    with open(metrics_path, newline='') as stream:
+        rows = list(csv.DictReader(stream))
+    names = [n for n in (rows[0].keys() if rows else ())
+             if n in ('collection_size', 'l', 'diversity', 'no_move', 'no_move_both')]
+    curves = {'iteration': [int(r['iteration']) for r in rows]}
+    for name in names:
+        curves[name] = [float(r[name]) if r[name] not in ('', None) else None for r in rows]
+    return curves
+
+
+def convergence_of(metrics_path):
+    """Return :func:`metrics.convergence` of a run's diversity and collection size."""
+    curves = read_curves(metrics_path)
+    return metrics.convergence(curves['iteration'],
+                               {k: curves.get(k, []) for k in metrics.CURVE_KEYS})
+
+
+def cpu_description(cpuinfo_text):
+    """
+    Return (CPU model, bfloat16 support) from the text of /proc/cpuinfo.
+
+    Support is ``'amx'`` (AMX-BF16 tiles), ``'avx512_bf16'``, ``'avx2'`` (no native
+    bfloat16: the fast path stays in float32), or ``'baseline'``; it decides what
+    dtype the fast path trains in, so it is part of a result.
+    """
+    model = None
+    flags = set()
+    for line in cpuinfo_text.splitlines():
+        key, _, value = line.partition(':')
+        key = key.strip()
+        if key == 'model name' and model is None:
+            model = value.strip()
+        elif key == 'flags' and not flags:
+            flags = set(value.split())
+    for flag, name in (('amx_bf16', 'amx'), ('avx512_bf16', 'avx512_bf16'), ('avx2', 'avx2')):
+        if flag in flags:
+            return model, name
+    return model, 'baseline'
+
+
+def training_precision(representation, last_training=None, cpuinfo_path='/proc/cpuinfo'):
+    """
+    Return how the run's network trained: device, dtype, torch threads and the CPU.
+
+    The dtype is the one the last training reported (the fast path picks bfloat16
+    by itself on AMX / AVX512-BF16 CPUs and CUDA), or the one it would pick when the
+    run never trained.
+    """
+    import torch
+    from raed_ros.models.training_config import autocast_dtype
+    config = representation.config
+    dtype = getattr(last_training, 'dtype', None)
+    if dtype is None:
+        chosen = autocast_dtype(config, representation.device)
+        dtype = 'float32' if chosen is None else str(chosen).replace('torch.', '')
+    try:
+        text = pathlib.Path(cpuinfo_path).read_text()
+    except OSError:
+        text = ''
+    model, support = cpu_description(text)
+    return {'device': str(representation.device), 'dtype': dtype,
+            'threads': int(config.threads or torch.get_num_threads()),
+            'cpu_model': model, 'cpu_bf16': support, 'torch': torch.__version__}
 
 
 def simulator_clean_evaluator(simulator):
