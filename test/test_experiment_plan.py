@@ -2,21 +2,45 @@
 
 import argparse
 
+import numpy as np
 import pytest
 
 from raed_ros import paper
 from raed_ros.experiment import plan, sweep
 
 
-def test_every_run_of_the_full_sweeps_has_its_own_seed_and_name():
+def test_every_run_has_its_own_name_and_seeds_are_paired_across_levels():
     jobs = []
     for scenario in paper.SCENARIOS:
         jobs += plan.make_plan(scenario, paper.METHODS, plan.DEFAULT_LEVELS, plan.DEFAULT_REPS)
     per_scenario = len(paper.METHODS) * len(plan.DEFAULT_LEVELS) * plan.DEFAULT_REPS
     assert len(jobs) == 2 * per_scenario
     first = jobs[:per_scenario]
-    assert len({j.seed for j in first}) == per_scenario
     assert len({j.name for j in first}) == per_scenario
+    # One seed per (method, rep), the same at every level; distinct otherwise.
+    assert plan.is_paired(first)
+    assert len({j.seed for j in first}) == len(paper.METHODS) * plan.DEFAULT_REPS
+    for job in first:
+        assert job.seed == plan.seed_for(job.method, 0.0, job.rep)
+
+
+def test_paired_runs_share_population_and_variation_but_not_distractions():
+    # Same seed at p = 0.25 and p = 1: the same controllers are asked for (initial
+    # population, variation), the distraction draws differ by p: at 0.25 a subset
+    # of the episodes distracted at 1, each with the same draw where both have one.
+    from raed_ros.aurora import Aurora, AuroraConfig
+    from raed_ros.cell import draw_distraction
+    seed = plan.seed_for('ae', 0.25, 2)
+    assert seed == plan.seed_for('ae', 1.0, 2)
+    config = AuroraConfig(batch_size=16)
+    batches = [Aurora('air_hockey', 'ae', seed=seed, config=config).ask() for _ in range(2)]
+    assert np.array_equal(batches[0].controllers, batches[1].controllers)
+    ids = range(400)
+    low = [draw_distraction('air_hockey', 0.25, seed, i) for i in ids]
+    high = [draw_distraction('air_hockey', 1.0, seed, i) for i in ids]
+    assert all(h is not None for h in high)
+    assert 50 < sum(d is not None for d in low) < 150
+    assert all(d is None or d == h for d, h in zip(low, high))
 
 
 def test_seed_does_not_depend_on_the_rest_of_the_sweep():

@@ -1,11 +1,21 @@
 """
 The sweep plan: every (method, stochasticity level, repetition) of one scenario.
 
-Each run gets its own seed from a fixed formula (:func:`seed_for`) that depends
-only on the method's name, the level and the repetition, never on which other
-methods or levels are in the sweep. So a sweep can be widened later (another
-method, another level) in the same output directory and the runs already there
-stay valid, and any run can be repeated alone from its row in summary.csv.
+Each run's seed comes from a fixed formula (:func:`seed_for`) that depends only
+on the method's name and the repetition, never on which other methods or levels
+are in the sweep. So a sweep can be widened later (another method, another
+level) in the same output directory and the runs already there stay valid, and
+any run can be repeated alone from its row in summary.csv.
+
+Seeds are *paired* across levels (issue 15): a method's repetition r runs with
+the same seed at every stochasticity level, so its initial population, its
+variation stream and its network's initialisation are the same at p = 0 and
+p = 1, and the curves over p compare like with like. The distraction draws
+differ by p as they should: each episode's draw is keyed by (seed, episode id)
+and is a distraction iff its first uniform u < p (``draw_distraction``), so the
+episodes distracted at a lower level are a subset of those at a higher one, with
+the same random puck / force when both have one (common random numbers). The
+runs diverge from the first distracted episode on, through what AURORA keeps.
 """
 
 import dataclasses
@@ -48,15 +58,25 @@ def level_key(level):
 
 def seed_for(method, level, rep, base_seed=0):
     """
-    Return the seed of run (method, level, rep).
+    Return the seed of run (method, level, rep): the same at every level.
 
-    ``base + rep + MAX_REPS * (permille + (LEVEL_RESOLUTION + 1) * method_index)``
-    with ``method_index`` the method's position in ``paper.METHODS``: distinct for
-    every (method, level, rep) and stable when the sweep grows.
+    ``base + rep + MAX_REPS * method_index`` with ``method_index`` the method's
+    position in ``paper.METHODS``: distinct for every (method, rep), paired across
+    levels (the module's docstring says why) and stable when the sweep grows. The
+    level is checked but does not enter.
     """
+    if not 0 <= level_key(level) <= LEVEL_RESOLUTION:
+        raise ValueError(f'level: must be in [0, 1], got {level!r}')
     method_index = paper.METHODS.index(method)
-    return int(base_seed + rep
-               + MAX_REPS * (level_key(level) + (LEVEL_RESOLUTION + 1) * method_index))
+    return int(base_seed + rep + MAX_REPS * method_index)
+
+
+def is_paired(jobs):
+    """Tell whether every (method, rep) of ``jobs`` has one seed at all its levels."""
+    seeds = {}
+    for job in jobs:
+        seeds.setdefault((job.method, job.rep), set()).add(job.seed)
+    return all(len(s) == 1 for s in seeds.values())
 
 
 def parse_methods(text):

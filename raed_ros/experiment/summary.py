@@ -10,14 +10,21 @@ import csv
 import pathlib
 import re
 
+from raed_ros.aurora import recorder
 from raed_ros.experiment import diagnostics, runs
 
 # The metrics of Section 4.3 as the runner names them (docs/DESIGN.md, "Runs"): measured
 # on the distraction-free re-evaluation of the collection, and as the episodes happened.
 METRICS = ('diversity', 'no_move', 'no_move_both')
 METRIC_COLUMNS = METRICS + tuple(m + '_as_happened' for m in METRICS)
+# How the network trained (summary.json "precision"): part of a result, since the
+# fast path picks bfloat16 by itself on AMX / AVX512-BF16 CPUs.
+PRECISION_COLUMNS = ('device', 'dtype', 'threads', 'cpu_model', 'cpu_bf16')
+# Whether the run converged (raed_ros.aurora.metrics.convergence).
+CONVERGENCE_COLUMNS = ('converged', 'diversity_change', 'collection_size_change')
 COLUMNS = (('scenario', 'method', 'level', 'rep', 'seed') + METRIC_COLUMNS
-           + ('collection_size', 'iterations', 'wall_s', 'relative_prediction_error', 'run'))
+           + ('collection_size', 'iterations', 'wall_s', 'relative_prediction_error')
+           + CONVERGENCE_COLUMNS + PRECISION_COLUMNS + ('run',))
 _RUN_NAME = re.compile(r'^(?P<method>[a-z-]+)_p(?P<level>\d\.\d{3})_rep(?P<rep>\d+)$')
 
 
@@ -44,7 +51,13 @@ def row_from_summary(name, summary):
     row.update({key: _metric(summary, key) for key in METRIC_COLUMNS})
     row.update(collection_size=int(summary['collection_size']),
                iterations=int(summary['iterations']), wall_s=float(summary['wall_s']),
-               relative_prediction_error=None, run=name)
+               relative_prediction_error=summary.get('relative_prediction_error'), run=name)
+    precision = summary.get('precision') or {}
+    row.update({key: precision.get(key) for key in PRECISION_COLUMNS})
+    convergence = summary.get('convergence') or {}
+    row.update(converged=convergence.get('converged'),
+               diversity_change=convergence.get('diversity_change'),
+               collection_size_change=convergence.get('collection_size_change'))
     return row
 
 
@@ -60,6 +73,8 @@ def collect_rows(out_dir):
     for run_dir in sorted(folder.iterdir()) if folder.is_dir() else ():
         summary = runs.read_summary(run_dir)
         if summary is not None and _RUN_NAME.match(run_dir.name):
+            if (run_dir / 'metrics.csv').is_file() and 'convergence' not in summary:
+                summary['convergence'] = recorder.convergence_of(run_dir / 'metrics.csv')
             row = row_from_summary(run_dir.name, summary)
             if (run_dir / 'model.pt').is_file() and (run_dir / 'collection.npz').is_file():
                 row['relative_prediction_error'] = diagnostics.cached_relative_error(
@@ -83,17 +98,23 @@ def write_csv(rows, path):
 
 def read_csv(path):
     """Read summary.csv back, numbers as numbers, blanks as None."""
-    numeric = set(METRIC_COLUMNS) | {'level', 'wall_s', 'relative_prediction_error'}
-    integers = {'rep', 'seed', 'collection_size', 'iterations'}
+    numeric = set(METRIC_COLUMNS) | {'level', 'wall_s', 'relative_prediction_error',
+                                     'diversity_change', 'collection_size_change'}
+    integers = {'rep', 'seed', 'collection_size', 'iterations', 'threads'}
+    booleans = {'converged'}
     rows = []
     with open(path, newline='') as handle:
         for raw in csv.DictReader(handle):
             row = {}
             for key, value in raw.items():
-                if key in numeric:
-                    row[key] = float(value) if value != '' else None
+                if value == '' and key != 'run':
+                    row[key] = None
+                elif key in numeric:
+                    row[key] = float(value)
                 elif key in integers:
                     row[key] = int(value)
+                elif key in booleans:
+                    row[key] = value == 'True'
                 else:
                     row[key] = value
             rows.append(row)
