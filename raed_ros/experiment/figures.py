@@ -12,6 +12,7 @@ the controllers in the collection really do, which is what the metrics measure.
 
 import pathlib
 
+import matplotlib
 from matplotlib.collections import LineCollection
 # Figure without pyplot: renders with Agg to files, touches no global backend state.
 from matplotlib.figure import Figure
@@ -134,12 +135,14 @@ def behaviour_figure(rows, runs_folder, path, methods=('ae', 'raed')):
     """
     Fig. 4 (object final positions) or Fig. 5 (puck trajectories), one panel per method.
 
-    Returns the path, or None when the sweep lacks one of ``methods``.
+    Returns the path, or None when the sweep lacks one of ``methods`` or the
+    chosen runs kept no collection.
     """
     scenario = rows[0]['scenario']
     level = max(r['level'] for r in rows)
     chosen = [typical_run(rows, m, level) for m in methods]
-    if any(row is None for row in chosen):
+    if any(row is None or not (pathlib.Path(runs_folder) / row['run'] / 'collection.npz')
+           .is_file() for row in chosen):
         return None
     figure = Figure(figsize=(4.2 * len(methods), 4.4))
     axes_list = figure.subplots(1, len(methods))
@@ -176,13 +179,62 @@ def _save(figure, path):
     return path
 
 
-def all_figures(rows, runs_folder, folder):
-    """Draw every figure of one scenario's sweep into ``folder``; return their paths."""
+def all_figures(rows, runs_folder, folder, curves=None):
+    """
+    Draw every figure of one scenario's sweep into ``folder``; return their paths.
+
+    ``runs_folder`` None (a committed data folder, no collections): no behaviour
+    figure. ``curves`` (run name -> curves) adds the per-run curves.
+    """
     folder = pathlib.Path(folder)
     name = 'positions.png' if rows[0]['scenario'] == 'object_arrangement' else 'trajectories.png'
     paths = [diversity_figure(rows, folder / 'diversity.png'),
              no_move_figure(rows, folder / 'no_move.png'),
-             behaviour_figure(rows, runs_folder, folder / name),
+             (behaviour_figure(rows, runs_folder, folder / name)
+              if runs_folder is not None else None),
+             curves_figure(rows, curves or {}, folder / 'curves.png'),
              diversity_figure(rows, folder / 'diversity_as_happened.png', '_as_happened'),
              no_move_figure(rows, folder / 'no_move_as_happened.png', '_as_happened')]
     return [p for p in paths if p is not None]
+
+
+def curves_figure(rows, curves, path):
+    """
+    Per-run curves: diversity and collection size over iterations, per method.
+
+    ``curves`` maps a run name to its curves (``iteration``, ``diversity``,
+    ``collection_size`` lists; None where not measured). One column per method,
+    one line per run, coloured by its stochasticity level; runs marked converged
+    in ``rows`` are solid, the others dashed.
+    """
+    methods = [m for m in methods_in(rows) if any(r['run'] in curves for r in rows
+                                                   if r['method'] == m)]
+    if not methods:
+        return None
+    figure = Figure(figsize=(3.6 * len(methods), 5.6))
+    grid = np.array(figure.subplots(2, len(methods), squeeze=False))
+    colour_map = matplotlib.colormaps['viridis']
+    for column, method in enumerate(methods):
+        for row in (r for r in rows if r['method'] == method and r['run'] in curves):
+            curve = curves[row['run']]
+            style = '-' if row.get('converged') else '--'
+            colour = colour_map(0.9 * float(row['level']))
+            for line, key in enumerate(('diversity', 'collection_size')):
+                pairs = [(i, v) for i, v in zip(curve['iteration'], curve.get(key, []))
+                         if v is not None and np.isfinite(v)]
+                if pairs:
+                    grid[line, column].plot(*zip(*pairs), style, color=colour, lw=0.9,
+                                            alpha=0.8)
+        grid[0, column].set_title(LABELS[method], fontsize=9)
+        grid[1, column].set_xlabel('iteration')
+        for axes in grid[:, column]:
+            axes.grid(alpha=0.3)
+    grid[0, 0].set_ylabel('diversity')
+    grid[1, 0].set_ylabel('collection size')
+    levels = sorted({float(r['level']) for r in rows})
+    for level in levels:
+        grid[0, -1].plot([], [], color=colour_map(0.9 * level), label=f'p = {level:g}')
+    grid[0, -1].plot([], [], '--', color='grey', label='not converged')
+    grid[0, -1].legend(fontsize=7)
+    figure.suptitle(f'{TITLES[rows[0]["scenario"]]}: per-run curves', fontsize=9)
+    return _save(figure, path)

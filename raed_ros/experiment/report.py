@@ -14,7 +14,7 @@ import re
 import numpy as np
 
 from raed_ros import paper
-from raed_ros.experiment import figures, plan
+from raed_ros.experiment import figures, plan, trend
 from raed_ros.experiment.progress import format_duration
 
 FULL_LEVELS = len(plan.DEFAULT_LEVELS)  # Fig. 3 / 6: p in {0, 0.25, 0.5, 0.75, 1}
@@ -61,7 +61,7 @@ def cells_table(rows):
     header = ['method', 'p', 'runs', 'diversity', 'no-move %']
     header += ['not-both %'] if both else []
     header += ['diversity as happened', 'no-move % as happened', 'collection size',
-               'prediction error / mean image', 'iterations', 'wall per run']
+               'prediction error / mean image', 'iterations', 'converged', 'wall per run']
     lines = ['| ' + ' | '.join(header) + ' |', '|' + ' --- |' * len(header)]
     for method in figures.methods_in(rows):
         for level in sorted({r['level'] for r in rows if r['method'] == method}):
@@ -76,9 +76,34 @@ def cells_table(rows):
                       _cell([r['collection_size'] for r in chosen], digits=0),
                       _cell([r.get('relative_prediction_error') for r in chosen], digits=2),
                       _cell([r['iterations'] for r in chosen], digits=0),
+                      converged_cell(chosen),
                       format_duration(np.median([r['wall_s'] for r in chosen]))]
             lines.append('| ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
+
+
+def converged_cell(rows):
+    """Return 'k / n' runs converged (``?`` counts runs too short to tell or not recorded)."""
+    told = [r.get('converged') for r in rows]
+    unknown = sum(v is None for v in told)
+    text = f'{sum(v is True for v in told)} / {len(rows)}'
+    return text + (f' ({unknown} ?)' if unknown else '')
+
+
+def precision_line(rows):
+    """Return how the sweep's networks trained (device, dtype, threads, CPU), per variant."""
+    seen = {}
+    for row in rows:
+        key = tuple(row.get(k) for k in ('device', 'dtype', 'threads', 'cpu_model', 'cpu_bf16'))
+        seen[key] = seen.get(key, 0) + 1
+    parts = []
+    for (device, dtype, threads, model, support), count in seen.items():
+        if device is None:
+            parts.append(f'{count} runs: not recorded (made before precision was recorded)')
+        else:
+            parts.append(f'{count} runs: {device}, {dtype}, {threads} torch thread(s), '
+                         f'{model} (bfloat16 support: {support})')
+    return 'Training precision: ' + '; '.join(parts) + '.'
 
 
 def estimate_table(rows, jobs, iterations=None, overhead_s=0.0):
@@ -160,12 +185,20 @@ def markdown(rows, figure_links, command=None, session_wall_s=None, jobs=1, iter
                      + ', '.join(f'`{c}`' for c in code))
     if settings:
         parts += ['Run settings (the rest as the paper / the documented defaults):', settings]
+    parts.append(precision_line(rows))
     if session_wall_s is not None:
         parts.append(f'Sweep wall time: {format_duration(session_wall_s)} '
                      f'({len(rows)} runs, {jobs} at a time).')
     parts += ['Numbers stated in Sec. 4.4:', paper_table(rows),
               'Every (method, p), median [q1, q3] over repetitions (metrics on the '
-              'distraction-free re-evaluation unless marked "as happened"):', cells_table(rows),
+              'distraction-free re-evaluation unless marked "as happened"; converged: '
+              'diversity and collection size within 3% of the final value over the last '
+              'fifth of the run):', cells_table(rows),
+              'Trend over p per method (mean of the per-repetition least-squares slopes, '
+              'Student t 95% interval over repetitions; flat = the interval contains 0):',
+              trend.trends_table(rows),
+              'The trends Sec. 4.4 states, judged by those intervals:',
+              trend.claims_table(rows),
               f'Cost of the full sweep at the measured speed (median run wall time per '
               f'iteration, plus {overhead_s:.1f} s measured process start / finish per run):',
               estimate_table(rows, jobs, iterations, overhead_s)]

@@ -22,7 +22,7 @@ import time
 
 from raed_ros import paper
 from raed_ros import run_config as run_config_io
-from raed_ros.experiment import figures, plan, report, runs, scheduler, summary
+from raed_ros.experiment import data, figures, plan, report, runs, scheduler, summary
 
 _PACKAGE_ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -60,6 +60,10 @@ def add_arguments(parser):
                         help='with --report: splice the report into PAGE (e.g. docs/RESULTS.md)')
     parser.add_argument('--figures-to', metavar='FOLDER',
                         help='with --report: copy the figures there and link them from PAGE')
+    parser.add_argument('--export', metavar='FOLDER',
+                        help='with --report: also write the sweep\'s committed data '
+                        '(summary.csv, compact per-run summaries) to FOLDER, e.g. '
+                        'docs/data/NAME; --report FOLDER then rebuilds from it alone')
     parser.add_argument('--block', metavar='NAME',
                         help='with --results: the generated block to replace '
                         '(default: the scenario)')
@@ -70,7 +74,7 @@ def main(args):
     try:
         if args.report:
             return write_report(pathlib.Path(args.report), args.results, args.figures_to,
-                                args.block)
+                                args.block, getattr(args, 'export', None))
         return run_sweep(args)
     except ValueError as error:
         print(f'raed experiment: error: {error}', file=sys.stderr)
@@ -238,10 +242,26 @@ def _settings(out, row):
     return report.settings_table(*flat)
 
 
-def write_report(out, results_page=None, figures_to=None, block=None):
-    """Rebuild ``out``'s summary.csv, figures and report.md; optionally splice into a page."""
-    rows = summary.collect_rows(out)
-    summary.write_csv(rows, out / 'summary.csv')
+def write_report(out, results_page=None, figures_to=None, block=None, export=None):
+    """
+    Rebuild ``out``'s summary.csv, figures and report.md; optionally splice into a page.
+
+    ``out`` may be a sweep directory or a committed data folder
+    (:mod:`raed_ros.experiment.data`), whose summary.csv is then read, not rebuilt.
+    ``export`` writes the sweep's committed data to that folder first.
+    """
+    out = pathlib.Path(out)
+    from_data = data.is_data_folder(out)
+    if from_data:
+        rows, curves = data.load(out)
+        runs_folder, name = None, data.source_name(out) or out.name
+    else:
+        if export:
+            data.export(out, export)
+        rows = summary.collect_rows(out)
+        summary.write_csv(rows, out / 'summary.csv')
+        runs_folder, name = summary.runs_dir(out), out.name
+        curves = data.run_curves(runs_folder, rows)
     if not rows:
         print(f'raed experiment: no finished run under {summary.runs_dir(out)}', file=sys.stderr)
         return 1
@@ -249,7 +269,7 @@ def write_report(out, results_page=None, figures_to=None, block=None):
     if len(scenarios) > 1:
         raise ValueError(f'{out}: runs of several scenarios ({", ".join(sorted(scenarios))}); '
                          'one sweep directory holds one scenario')
-    paths = figures.all_figures(rows, summary.runs_dir(out), out / 'figures')
+    paths = figures.all_figures(rows, runs_folder, out / 'figures', curves)
     record_path = out / 'sweep.json'
     sessions = json.loads(record_path.read_text())['sessions'] if record_path.is_file() else []
     argv = next((s['argv'] for s in reversed(sessions) if s.get('argv')), None)
@@ -262,7 +282,7 @@ def write_report(out, results_page=None, figures_to=None, block=None):
                                   if s.get('code') and s.get('runs_started')))
     links = [(p.stem, f'figures/{p.name}') for p in paths]
     text = report.markdown(rows, links, command, wall, jobs, overhead_s=overhead,
-                           settings=settings, code=versions, name=out.name)
+                           settings=settings, code=versions, name=name)
     (out / 'report.md').write_text(text)
     print(f'raed experiment: {len(rows)} runs -> {out / "summary.csv"}, {out / "report.md"}, '
           f'{len(paths)} figures in {out / "figures"}', file=sys.stderr)
@@ -276,8 +296,7 @@ def write_report(out, results_page=None, figures_to=None, block=None):
             base = os.path.relpath(folder, page.parent)
             links = [(p.stem, f'{base}/{p.name}') for p in paths]
             text = report.markdown(rows, links, command, wall, jobs, overhead_s=overhead,
-                                   settings=settings, code=versions,
-                                   name=out.name)
+                                   settings=settings, code=versions, name=name)
         old = page.read_text() if page.is_file() else ''
         page.write_text(report.splice(old, block or rows[0]['scenario'], text))
         print(f'raed experiment: report spliced into {page}', file=sys.stderr)
