@@ -8,6 +8,12 @@ better than the per-pixel mean observation, see
 :mod:`raed_ros.experiment.diagnostics`) as a markdown table row. It answers
 whether a preset's training cap lets the networks learn at all, and what a
 larger cap would buy, without running AURORA again.
+
+``--record FILE`` also appends each row, as a JSON line naming its run, to FILE
+(docs/data/learning_curve/rows.jsonl is the committed one), and
+``--report FILE --results PAGE`` rebuilds the table of every recorded row into
+PAGE's ``learning_curve`` block, so the table in docs/RESULTS.md is generated,
+never pasted.
 """
 
 import argparse
@@ -76,11 +82,60 @@ def learning_curve(run_dir, epochs, learning_rate=None, seed=0, settings=None,
                'relative_prediction_error': float(error / baseline)}
 
 
+HEADER = ('| run (sweep folder) | method | samples | batch | learning rate | output bias at mean '
+          '| epochs | training s | prediction error / mean image |\n'
+          '| --- | --- | --- | --- | --- | --- | --- | --- | --- |')
+BLOCK = 'learning_curve'
+
+
+def table_row(row):
+    """Return one markdown row of the learning-curve table from a recorded row."""
+    return (f'| {row["run"]} | {row["method"]} | {row["samples"]} | '
+            f'{row["batch_size"]} | {row["learning_rate"]:g} | '
+            f'{"yes" if row["init_output_bias"] else "no"} | {row["epochs"]} | '
+            f'{row["train_s"]:.0f} | {row["relative_prediction_error"]:.3f} |')
+
+
+def read_rows(path):
+    """Return the rows recorded in a JSON-lines file (``--record``)."""
+    lines = pathlib.Path(path).read_text().splitlines()
+    return [json.loads(line) for line in lines if line.strip()]
+
+
+def table(rows):
+    """Return the markdown table of recorded rows, in recording order."""
+    return '\n'.join([HEADER] + [table_row(row) for row in rows])
+
+
+def splice_report(rows_path, page, block=BLOCK):
+    """Rebuild ``page``'s learning-curve block from the rows recorded at ``rows_path``."""
+    from raed_ros.experiment import report
+    page = pathlib.Path(page)
+    old = page.read_text() if page.is_file() else ''
+    page.write_text(report.splice(old, block, table(read_rows(rows_path))))
+
+
+def _run_label(run_dir):
+    run_dir = pathlib.Path(run_dir).resolve()
+    # A sweep's run: "<sweep folder>: <run>", as the tables name them.
+    if run_dir.parent.name == 'runs':
+        return f'{run_dir.parent.parent.name}: {run_dir.name}'
+    return run_dir.name
+
+
 def main(argv=None):
     """Print the learning curve of one run's method on its collection, as markdown."""
     from raed_ros.experiment import runs
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
-    parser.add_argument('run_dir', help='a finished run directory (summary.json, collection.npz)')
+    parser.add_argument('run_dir', nargs='?',
+                        help='a finished run directory (summary.json, collection.npz)')
+    parser.add_argument('--record', metavar='FILE',
+                        help='also append every row as a JSON line to FILE')
+    parser.add_argument('--report', metavar='FILE',
+                        help='only rebuild the table of the rows recorded in FILE')
+    parser.add_argument('--results', metavar='PAGE',
+                        help='with --report: splice the table into PAGE\'s '
+                        f'"{BLOCK}" block (default: print it)')
     parser.add_argument('--epochs', default='2,8,32',
                         help='cumulative epochs (default: %(default)s)')
     parser.add_argument('--lr', type=float, help='learning rate (default: Table 4, 1e-4)')
@@ -91,6 +146,14 @@ def main(argv=None):
     parser.add_argument('--held-out', type=int, default=600,
                         help='members measured with --samples (default: %(default)s)')
     args = parser.parse_args(argv)
+    if args.report:
+        if args.results:
+            splice_report(args.report, args.results)
+        else:
+            print(table(read_rows(args.report)))
+        return 0
+    if not args.run_dir:
+        parser.error('give a run directory (or --report FILE)')
     epochs = sorted({int(e) for e in args.epochs.split(',')})
     if epochs[0] < 1:
         parser.error('--epochs: every entry must be >= 1')
@@ -98,15 +161,13 @@ def main(argv=None):
         settings = runs.parse_overrides(args.set)
         rows = learning_curve(args.run_dir, epochs, args.lr, settings=settings,
                               train_samples=args.samples, held_out=args.held_out)
-        print('| run | method | samples | batch | learning rate | output bias at mean | epochs '
-              '| training s | prediction error / mean image |\n'
-              '| --- | --- | --- | --- | --- | --- | --- | --- | --- |', flush=True)
+        print(HEADER, flush=True)
         for row in rows:
-            print(f'| {pathlib.Path(args.run_dir).name} | {row["method"]} | {row["samples"]} | '
-                  f'{row["batch_size"]} | {row["learning_rate"]:g} | '
-                  f'{"yes" if row["init_output_bias"] else "no"} | {row["epochs"]} | '
-                  f'{row["train_s"]:.0f} | {row["relative_prediction_error"]:.3f} |',
-                  flush=True)
+            row = dict(row, run=_run_label(args.run_dir))
+            print(table_row(row), flush=True)
+            if args.record:
+                with open(args.record, 'a') as stream:
+                    stream.write(json.dumps(row) + '\n')
     except ValueError as error:
         parser.error(str(error))
     return 0
