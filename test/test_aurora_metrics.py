@@ -80,7 +80,7 @@ def test_observation_checks():
 
 
 def _curve(final, early_slope, iterations=60, settle_at=None):
-    """A synthetic curve that rises linearly and then (optionally) stays flat."""
+    """Return a synthetic curve that rises linearly, then (optionally) stays flat."""
     it = np.arange(1, iterations + 1)
     settle_at = iterations if settle_at is None else settle_at
     return it, np.where(it < settle_at, final - early_slope * (settle_at - it), final)

@@ -1,17 +1,16 @@
 """Training precision in a run's summary: CPU model and bfloat16 support, device, dtype."""
 
-import torch
-
 from raed_ros.aurora import recorder
 from raed_ros.models import make_representation, TrainingConfig
+import torch
 
-CPUINFO = '''processor\t: 0
+CPUINFO = """processor\t: 0
 model name\t: Intel(R) Xeon(R) Platinum 8480C
 flags\t\t: fpu sse2 avx2 avx512f avx512_bf16 amx_bf16 amx_tile
 processor\t: 1
 model name\t: Intel(R) Xeon(R) Platinum 8480C
 flags\t\t: fpu sse2 avx2 avx512f avx512_bf16 amx_bf16 amx_tile
-'''
+"""
 
 
 def test_cpu_description_names_the_bfloat16_support():

@@ -6,6 +6,7 @@ import json
 import numpy as np
 
 from raed_ros.experiment import data, summary, sweep
+from raed_ros.models import make_representation, TrainingConfig
 
 PRECISION = {'device': 'cpu', 'dtype': 'bfloat16', 'threads': 1,
              'cpu_model': 'Intel(R) Xeon(R) Platinum 8480C', 'cpu_bf16': 'amx', 'torch': '2'}
@@ -31,6 +32,17 @@ def _write_run(out, method, level, rep, rng):
               'diversity_as_happened': final, 'no_move_as_happened': 0.1,
               'precision': PRECISION}
     (run_dir / 'summary.json').write_text(json.dumps(record))
+    if level == 1.0:
+        # What the Appendix A grid needs: the saved model and the collection.
+        observations = np.zeros((12, 40, 40), dtype=np.float32)
+        observations[:, 10:14, 5:30] = 1.0
+        observations[np.arange(12), 30, np.arange(12)] = 1.0
+        moved = (np.arange(12) % 3 != 0)[:, None]
+        np.savez(run_dir / 'collection.npz', controllers=rng.random((12, 4)),
+                 observations=observations, clean_moved=moved,
+                 clean_trajectories=rng.uniform(1, 4, (12, 100, 2)))
+        make_representation(method, 'air_hockey', TrainingConfig(device='cpu'),
+                            seed=rep).save(run_dir / 'model.pt')
 
 
 def _sweep(tmp_path):
@@ -59,9 +71,19 @@ def test_the_data_folder_alone_rebuilds_the_same_tables(tmp_path):
     for path in sorted(out.rglob('*'), reverse=True):
         path.unlink() if path.is_file() else path.rmdir()
     assert sweep.write_report(dest, data_page, tmp_path / 'docs' / 'figures', 'air_hockey') == 0
-    assert _generated(data_page).replace('docs/figures', 'figures') == \
-        _generated(full_page).replace('figures', 'figures')
-    for name in ('diversity.png', 'no_move.png', 'curves.png'):
+    # The same block, but for the behaviour figure (it needs the collections).
+    full = _generated(full_page)
+    assert '![trajectories](figures/trajectories.png)\n\n' in full
+    assert _generated(data_page).replace('figures/', 'figures/') == \
+        full.replace('![trajectories](figures/trajectories.png)\n\n', '')
+    # The grid's runs: AE's and RAED's median-diversity run at p = 1.
+    appendix = sorted(p.name.split('_rep')[0] for p in (dest / 'runs').glob('*.appendix.npz'))
+    assert appendix == ['ae_p1.000', 'raed_p1.000']
+    examples = data.data_examples(dest, summary.read_csv(dest / 'summary.csv'))
+    predictions = examples['raed'][1]
+    assert predictions.shape == (4, 40, 40) and predictions.dtype == np.uint8
+    assert examples['ae'][2][:, 10:14, 5:30].all() and examples['ae'][2].sum() == 4 * 101
+    for name in ('diversity.png', 'no_move.png', 'curves.png', 'appendix_a.png'):
         assert (dest / 'figures' / name).is_file()
         assert (tmp_path / 'docs' / 'figures' / name).is_file()
     text = data_page.read_text()

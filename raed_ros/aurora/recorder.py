@@ -224,7 +224,8 @@ class RunRecorder:
         os.replace(temporary, self.path('model'))
         if self.config.figures:
             from raed_ros.aurora import figures
-            figures.write_all(self.path('figures'), self.scenario, arrays, self.run_config)
+            figures.write_all(self.path('figures'), self.scenario, arrays, self.run_config,
+                              search.representation)
         summary = {'scenario': self.scenario, 'method': self.run_config.method,
                    'stochasticity': float(self.run_config.stochasticity),
                    'seed': int(self.run_config.seed), 'iterations': int(search.iteration),
@@ -238,6 +239,10 @@ class RunRecorder:
         summary['converged'] = summary['convergence']['converged']
         text = json.dumps(summary, indent=2) + '\n'
         checkpoint.atomic_write(self.path('summary'), lambda s: s.write(text.encode()))
+        if self.progress:
+            from raed_ros.aurora import figures
+            sys.stderr.write(f'result: {figures.one_line_summary(summary)} '
+                             f'-> {self.out_dir}\n')
         return summary
 
     def close(self):

@@ -59,7 +59,7 @@ def add_arguments(parser):
                         help='random controllers per gain (default 1000)')
     parser.add_argument('--gains', default=','.join(str(g) for g in DEFAULT_GAINS),
                         help='servo gains to measure, comma-separated (default '
-                             '0.3,0.5,1,2,5; 0.3 is the lab\'s AURORA code)')
+                             '0.3,0.5,1,2,5; 0.3 is the gain of the lab AURORA code)')
     parser.add_argument('--seed', type=int, default=0)
 
 

@@ -179,12 +179,34 @@ def _save(figure, path):
     return path
 
 
-def all_figures(rows, runs_folder, folder, curves=None):
+def appendix_figure(examples, path):
+    """
+    Appendix A (Figs. 7-11): predictions next to observations at the highest p.
+
+    ``examples`` is {method: (row, predictions, observations)}; None when empty.
+    """
+    from raed_ros.aurora import figures as run_figures
+    if not examples:
+        return None
+    methods = [m for m in paper.METHODS if m in examples]
+    level = examples[methods[0]][0]['level']
+    panels = [(f'{LABELS[m]} (rep {examples[m][0]["rep"]})', examples[m][1], examples[m][2])
+              for m in methods]
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    run_figures.prediction_grid(
+        path, panels, f'Predictions next to observations at p = {level:g}, thresholded at '
+        f'{run_figures.THRESHOLD} (members that move an object of interest first)')
+    return path
+
+
+def all_figures(rows, runs_folder, folder, curves=None, examples=None):
     """
     Draw every figure of one scenario's sweep into ``folder``; return their paths.
 
     ``runs_folder`` None (a committed data folder, no collections): no behaviour
-    figure. ``curves`` (run name -> curves) adds the per-run curves.
+    figure. ``curves`` (run name -> curves) adds the per-run curves, ``examples``
+    ({method: (row, predictions, observations)}) the Appendix A grid.
     """
     folder = pathlib.Path(folder)
     name = 'positions.png' if rows[0]['scenario'] == 'object_arrangement' else 'trajectories.png'
@@ -193,6 +215,7 @@ def all_figures(rows, runs_folder, folder, curves=None):
              (behaviour_figure(rows, runs_folder, folder / name)
               if runs_folder is not None else None),
              curves_figure(rows, curves or {}, folder / 'curves.png'),
+             appendix_figure(examples or {}, folder / 'appendix_a.png'),
              diversity_figure(rows, folder / 'diversity_as_happened.png', '_as_happened'),
              no_move_figure(rows, folder / 'no_move_as_happened.png', '_as_happened')]
     return [p for p in paths if p is not None]
@@ -207,8 +230,8 @@ def curves_figure(rows, curves, path):
     one line per run, coloured by its stochasticity level; runs marked converged
     in ``rows`` are solid, the others dashed.
     """
-    methods = [m for m in methods_in(rows) if any(r['run'] in curves for r in rows
-                                                   if r['method'] == m)]
+    with_curves = {r['method'] for r in rows if r['run'] in curves}
+    methods = [m for m in methods_in(rows) if m in with_curves]
     if not methods:
         return None
     figure = Figure(figsize=(3.6 * len(methods), 5.6))

@@ -134,7 +134,7 @@ def main(argv=None):
     parser.add_argument('--report', metavar='FILE',
                         help='only rebuild the table of the rows recorded in FILE')
     parser.add_argument('--results', metavar='PAGE',
-                        help='with --report: splice the table into PAGE\'s '
+                        help="with --report: splice the table into PAGE's "
                         f'"{BLOCK}" block (default: print it)')
     parser.add_argument('--epochs', default='2,8,32',
                         help='cumulative epochs (default: %(default)s)')

@@ -61,7 +61,7 @@ def add_arguments(parser):
     parser.add_argument('--figures-to', metavar='FOLDER',
                         help='with --report: copy the figures there and link them from PAGE')
     parser.add_argument('--export', metavar='FOLDER',
-                        help='with --report: also write the sweep\'s committed data '
+                        help="with --report: also write the sweep's committed data "
                         '(summary.csv, compact per-run summaries) to FOLDER, e.g. '
                         'docs/data/NAME; --report FOLDER then rebuilds from it alone')
     parser.add_argument('--block', metavar='NAME',
@@ -255,6 +255,7 @@ def write_report(out, results_page=None, figures_to=None, block=None, export=Non
     if from_data:
         rows, curves = data.load(out)
         runs_folder, name = None, data.source_name(out) or out.name
+        examples = data.data_examples(out, rows)
     else:
         if export:
             data.export(out, export)
@@ -262,6 +263,7 @@ def write_report(out, results_page=None, figures_to=None, block=None, export=Non
         summary.write_csv(rows, out / 'summary.csv')
         runs_folder, name = summary.runs_dir(out), out.name
         curves = data.run_curves(runs_folder, rows)
+        examples = data.sweep_examples(runs_folder, rows)
     if not rows:
         print(f'raed experiment: no finished run under {summary.runs_dir(out)}', file=sys.stderr)
         return 1
@@ -269,7 +271,7 @@ def write_report(out, results_page=None, figures_to=None, block=None, export=Non
     if len(scenarios) > 1:
         raise ValueError(f'{out}: runs of several scenarios ({", ".join(sorted(scenarios))}); '
                          'one sweep directory holds one scenario')
-    paths = figures.all_figures(rows, runs_folder, out / 'figures', curves)
+    paths = figures.all_figures(rows, runs_folder, out / 'figures', curves, examples)
     record_path = out / 'sweep.json'
     sessions = json.loads(record_path.read_text())['sessions'] if record_path.is_file() else []
     argv = next((s['argv'] for s in reversed(sessions) if s.get('argv')), None)

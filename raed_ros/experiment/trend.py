@@ -8,8 +8,9 @@ Student's t interval over repetitions. The trend is ``flat`` when the interval
 contains 0, ``falling`` / ``rising`` when it lies below / above it. Why not a
 bootstrap over repetitions: with 5 repetitions its percentile interval is too
 narrow; on synthetic flat sweeps (5 reps x 5 levels, Gaussian noise, 200 seeds)
-it called 17% of them a trend instead of 5%. "Reproduced" in the report means the measured trend is the
-one Sec. 4.4 states; it is never read off the bands of a figure.
+it called 17% of them a trend instead of 5%. "Reproduced" in the report means
+the measured trend is the one Sec. 4.4 states; it is never read off the bands
+of a figure.
 """
 
 import numpy as np
