@@ -5,6 +5,7 @@ import json
 
 import numpy as np
 
+from raed_ros import cli
 from raed_ros.experiment import data, summary, sweep
 from raed_ros.models import make_representation, TrainingConfig
 
@@ -64,7 +65,8 @@ def test_the_data_folder_alone_rebuilds_the_same_tables(tmp_path):
     out = _sweep(tmp_path)
     dest = tmp_path / 'docs' / 'data' / 'ah_sweep'
     full_page, data_page = tmp_path / 'full.md', tmp_path / 'docs' / 'RESULTS.md'
-    assert sweep.write_report(out, full_page, export=dest) == 0
+    assert cli.main(['experiment', '--report', str(out), '--results', str(full_page),
+                     '--export', str(dest)]) == 0
     assert data.is_data_folder(dest) and not data.is_data_folder(out)
     assert sorted(p.name for p in (dest / 'runs').iterdir())[0] == 'ae_p0.000_rep0.json'
     # Only the committed folder from now on: the sweep directory is gone.
