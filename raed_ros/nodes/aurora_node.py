@@ -31,6 +31,15 @@ NODE_PARAMETERS = {
     'max_resends': 2,
     'observation_reliability': 'reliable',   # best_effort to take a sensor-data camera
     'bd_frame': 'bd_space',                  # frame_id of the BD point cloud
+    # A real cell (episode_bridge_node) has no simulator's extras: false here
+    # means the run goes on without ground_truth (metrics empty) or without
+    # clean_targets / ground_truth/distraction (distraction-free metrics empty).
+    'ground_truth': True,
+    'clean_metrics': True,
+    # Seconds per episode on the cell, reset included (0: use result_timeout_s);
+    # a batch then waits 2 x batch x this before re-sending.
+    'episode_time_s': 0.0,
+    'progress_every_s': 30.0,                # a progress line with episodes done / batch, ETA
 }
 
 
@@ -43,6 +52,8 @@ class AuroraNode(Node):
         self.run = runtime.declare_run_parameters(self)
         self.params = runtime.declare_node_parameters(self, NODE_PARAMETERS)
         runtime.warn_undeclared(self)
+        self.params.update(scenario=self.run.scenario,
+                           trajectory_samples=self.run.cell.trajectory_samples)
         self.client = episode_client.EpisodeClient(self, executor, stop, self.params)
         self.bds = self.create_publisher(PointCloud2, topics.COLLECTION_BDS, qos.LATCHED)
         self.diagnostics = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
@@ -111,6 +122,47 @@ def drive(node, recorder, search, stop):
     return 0
 
 
+def metrics_off(params, scenario):
+    """Return (metric names a cell without ground truth / clean re-runs cannot give, why)."""
+    from raed_ros.aurora import metrics
+    names = metrics.metric_names(scenario)
+    if not params['ground_truth']:
+        return names, 'ground_truth: false (the cell publishes no ground truth)'
+    if not params['clean_metrics']:
+        return (tuple(n for n in names if not n.endswith(metrics.AS_HAPPENED)),
+                'clean_metrics: false (no clean_targets re-runs without distraction)')
+    return (), ''
+
+
+def partial_recorder(node):
+    """
+    Return the run recorder; with metrics off, one that leaves them empty (not zero).
+
+    An empty metric is None: an empty cell in metrics.csv, null in summary.json.
+    """
+    from raed_ros.aurora import metrics, runner
+    off, why = metrics_off(node.params, node.run.scenario)
+
+    class PartialRecorder(runner.RunRecorder):
+        def clean_ground_truth(self, search):
+            return {}     # nothing is re-run: no clean_* arrays, no figures from them
+
+        def measure(self, search):
+            values = {name: None for name in metrics.metric_names(self.scenario)}
+            if len(search.collection) and node.params['ground_truth']:
+                c = search.collection
+                values.update(metrics.compute(self.scenario, c['final_positions'], c['moved'],
+                                              c.get('trajectories'), suffix=metrics.AS_HAPPENED))
+            return values, 0.0
+
+    if not off:
+        # The metrics' distraction-free re-evaluation runs on the simulator node too.
+        return runner.RunRecorder(node.params['out_dir'], node.run,
+                                  clean_evaluator=node.client.clean_evaluate)
+    node.get_logger().info(f'metrics off: {", ".join(off)} left empty: {why}')
+    return PartialRecorder(node.params['out_dir'], node.run)
+
+
 def main(args=None):
     """Run the AURORA node; exit 0 when the run is complete or stopped cleanly."""
     from raed_ros.aurora import runner
@@ -118,9 +170,7 @@ def main(args=None):
     node = AuroraNode(executor, stop)
     executor.add_node(node)
     logger = node.get_logger()
-    # The metrics' distraction-free re-evaluation runs on the simulator node too.
-    recorder = runner.RunRecorder(node.params['out_dir'], node.run,
-                                  clean_evaluator=node.client.clean_evaluate)
+    recorder = partial_recorder(node)
     try:
         search = runner.start_or_resume(node.run, recorder, node.params['resume'])
         if search.done and recorder.path('summary').is_file():

@@ -27,6 +27,14 @@ def add_arguments(parser):
                         help='leave the distraction node out (the cell runs distraction-free)')
     parser.add_argument('--timeout', type=float, default=None,
                         help='stop the graph after this many seconds')
+    parser.add_argument('--real-stand-in', action='store_true',
+                        help='run on the live stand-in cell (camera + arm topics) through '
+                             'episode_bridge_node instead of simulator_node')
+    parser.add_argument('--arm-interface', default='joint_trajectory',
+                        choices=('joint_trajectory', 'forward_position'),
+                        help='with --real-stand-in: how the bridge drives the arm')
+    parser.add_argument('--real-time-factor', type=float, default=1.0,
+                        help='with --real-stand-in: sim seconds per wall second (0 = max)')
 
 
 def parse_overrides(pairs):
@@ -65,6 +73,46 @@ def graph_commands(config_path, out_dir, resume=False, overrides=None, namespace
     return commands
 
 
+STAND_IN_NODES = ('live_cell_node', 'episode_bridge_node', 'aurora_node')
+
+
+def stand_in_commands(config_path, out_dir, resume=False, overrides=None, namespace='',
+                      arm_interface='joint_trajectory', real_time_factor=1.0,
+                      node_parameters=None, episode_time_s=None):
+    """
+    Return ``{node: argv}`` for the real-cell graph on the live stand-in cell.
+
+    live_cell_node (the clock, camera and arm), episode_bridge_node (camera
+    ground truth, ``arm_interface``) and aurora_node without a simulator's
+    extras; every node runs with ``use_sim_time``. ``episode_time_s``
+    (default: the episode's sim duration at the real-time factor, plus 1 s)
+    sets aurora_node's wait for a batch.
+    """
+    from raed_ros import run_config as run_config_module
+    resolved = run_config_module.load(config_path, overrides)
+    if episode_time_s is None:
+        speed = real_time_factor if real_time_factor > 0 else 1.0
+        episode_time_s = resolved.cell.duration_s / speed + 1.0
+    extra = {
+        'live_cell_node': {'real_time_factor': float(real_time_factor)},
+        'episode_bridge_node': {'arm_interface': arm_interface, 'ground_truth': 'camera'},
+        'aurora_node': {'out_dir': str(pathlib.Path(out_dir).resolve()), 'resume': bool(resume),
+                        'expected_command_subscribers': 1, 'ground_truth': True,
+                        'clean_metrics': False, 'episode_time_s': float(episode_time_s),
+                        'observation_reliability': 'reliable'},
+    }
+    for name, values in (node_parameters or {}).items():
+        extra[name].update(values)
+    commands = {}
+    for name in STAND_IN_NODES:
+        parameters = dict(overrides or {})
+        parameters.update(extra[name])
+        parameters['use_sim_time'] = True
+        commands[name] = launcher.module_command(name) + launcher.node_arguments(
+            config_path, parameters, namespace)
+    return commands
+
+
 def main(args):
     """Run the graph to completion; return aurora_node's exit status."""
     from raed_ros.nodes.runtime import StopFlag
@@ -78,9 +126,13 @@ def main(args):
     out_dir.mkdir(parents=True, exist_ok=True)
     print(f'raed cell: {resolved.scenario}, {resolved.method}, stochasticity '
           f'{resolved.stochasticity}, seed {resolved.seed} -> {out_dir}', flush=True)
-    commands = graph_commands(args.config and str(pathlib.Path(args.config).resolve()),
-                              out_dir, args.resume, overrides, args.namespace,
-                              distraction_node=not args.no_distraction_node)
+    config_path = args.config and str(pathlib.Path(args.config).resolve())
+    if getattr(args, 'real_stand_in', False):
+        commands = stand_in_commands(config_path, out_dir, args.resume, overrides,
+                                     args.namespace, args.arm_interface, args.real_time_factor)
+    else:
+        commands = graph_commands(config_path, out_dir, args.resume, overrides, args.namespace,
+                                  distraction_node=not args.no_distraction_node)
     stop = StopFlag().install()
     with launcher.ProcessGraph(commands) as graph:
         graph.hurry = stop.repeated

@@ -9,10 +9,21 @@ serialized (:mod:`raed_ros.nodes.wire`). A result for an episode not
 outstanding, or a second result for one, is logged and dropped. Episodes
 still missing after ``result_timeout_s`` are sent again (up to
 ``max_resends`` times); what never comes back is reported missing, and AURORA
-carries on without it.
+carries on without it. An episode a real cell reports failed on
+``episode_status`` (diagnostic_msgs/DiagnosticArray, level ERROR, the id in a
+value ``episode``; see episode_bridge_node) is re-sent at once, within the
+same ``max_resends``.
+
+Without a simulator's extras (``ground_truth: false``, ``clean_metrics:
+false``) only what the cell publishes is waited for: observations (and the
+camera's ground truth when there is one); episodes without ground truth are
+told with a placeholder that the metrics never read (aurora_node leaves them
+empty). While a batch is out, a progress line every ``progress_every_s`` gives
+episodes done / batch and an ETA.
 """
 
 import dataclasses
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from raed_ros.nodes import convert, qos, runtime, topics
@@ -21,6 +32,32 @@ from sensor_msgs.msg import Image, JointState, PointCloud2
 # Episode ids of distraction-free re-evaluations start here, far above any id
 # AURORA gives out (15000 iterations x 256 = 3.84e6) and below the stamp limit.
 CLEAN_EPISODE_IDS = 10 ** 15
+
+
+EPISODE_STATUS = 'episode_status'
+
+
+class _Progress:
+    """Logs episodes done / batch and an ETA every ``every_s`` seconds while a batch is out."""
+
+    def __init__(self, logger, total, every_s):
+        self.logger, self.total, self.every_s = logger, total, every_s
+        self.started = self.last = time.monotonic()
+
+    def update(self, done):
+        now = time.monotonic()
+        if not self.every_s or now - self.last < self.every_s or done >= self.total:
+            return
+        self.last = now
+        elapsed = now - self.started
+        eta = (f'ETA {_clock(elapsed / done * (self.total - done))}' if done
+               else 'ETA unknown (no episode done yet)')
+        self.logger.info(f'episodes {done}/{self.total} done in {_clock(elapsed)}, {eta}')
+
+
+def _clock(seconds):
+    seconds = int(seconds)
+    return f'{seconds // 3600}h{seconds // 60 % 60:02d}m{seconds % 60:02d}s'
 
 
 class StopRequested(Exception):
@@ -50,26 +87,84 @@ class EpisodeClient:
                                                qos.EPISODE, raw=True)
         self.applied = node.create_subscription(DiagnosticArray, topics.APPLIED_DISTRACTION,
                                                 self.on_applied, qos.EPISODE, raw=True)
+        self.status = node.create_subscription(DiagnosticArray, EPISODE_STATUS,
+                                               self.on_status, qos.EPISODE)
         self.subscriptions = (self.images, self.truths, self.applied)
+        self.failed = {}          # episode id -> reason, reported by the cell, not yet re-sent
         self._expect(())
+
+    @property
+    def with_ground_truth(self):
+        """True when the cell publishes ground truth (a simulator, or a camera's)."""
+        return self.params.get('ground_truth', True)
+
+    @property
+    def with_clean(self):
+        """True when the cell re-runs clean_targets and says which distractions it applied."""
+        return self.params.get('clean_metrics', True)
+
+    def result_timeout_s(self, episodes):
+        """
+        Return how long to wait for a batch of ``episodes`` before re-sending.
+
+        With ``episode_time_s`` (a real cell's seconds per episode, reset
+        included, one episode at a time) the wait grows with the batch:
+        twice the batch's expected time, and never less than ``result_timeout_s``.
+        """
+        per_episode = self.params.get('episode_time_s', 0.0)
+        return max(self.params['result_timeout_s'], 2.0 * episodes * per_episode)
+
+    def placeholder_truth(self):
+        """Return the ground truth told for an episode of a cell without any (never measured)."""
+        import numpy as np
+        objects = 2 if self.params.get('scenario') == 'object_arrangement' else 1
+        samples = self.params.get('trajectory_samples', 0)
+        return self._ground_truth_cls(
+            final_positions=np.zeros((objects, 2)), moved=np.zeros(objects, dtype=bool),
+            trajectory=np.zeros((samples, 2)) if objects == 1 else None, distraction=None)
+
+    def _resend_failed(self, publisher, controllers, sends):
+        """Re-send each episode the cell reported failed, or give up on it after max_resends."""
+        for episode_id, reason in list(self.failed.items()):
+            del self.failed[episode_id]
+            if self._has_result(episode_id) or episode_id in self.gave_up:
+                continue
+            if sends[episode_id] > self.params['max_resends']:
+                self.gave_up.add(episode_id)
+                self.node.get_logger().warning(
+                    f'episode {episode_id} failed {sends[episode_id]} time(s) ({reason}); '
+                    'telling AURORA without it')
+                continue
+            self.node.get_logger().info(f'episode {episode_id} failed ({reason}); sending it '
+                                        'again')
+            publisher.publish(convert.controller_to_joint_state_bytes(
+                controllers[episode_id], episode_id))
+            sends[episode_id] += 1
 
     def _expect(self, episode_ids, clean=False):
         """Start collecting the results of ``episode_ids`` (only ground truth when ``clean``)."""
         self.outstanding = set(episode_ids)
         self.completed = set()
+        self.gave_up = set()
         self.observations, self.ground_truths, self.distractions = {}, {}, {}
         self.required = ((self.ground_truths,) if clean else
                          (self.observations, self.ground_truths, self.distractions))
+        if not clean:
+            self.required = tuple(r for r, wanted in (
+                (self.observations, True), (self.ground_truths, self.with_ground_truth),
+                (self.distractions, self.with_clean)) if wanted)
+        self.failed = {}
 
     def wait_for_graph(self):
         """Wait (bounded by ``graph_wait_s``) until simulator and peers are matched."""
         def matched():
             return (self.commands.get_subscription_count()
                     >= self.params['expected_command_subscribers']
-                    and self.clean_commands.get_subscription_count() > 0
                     and self.images.get_publisher_count() > 0
-                    and self.truths.get_publisher_count() > 0
-                    and self.applied.get_publisher_count() > 0)
+                    and (not self.with_ground_truth or self.truths.get_publisher_count() > 0)
+                    and (not self.with_clean
+                         or (self.clean_commands.get_subscription_count() > 0
+                             and self.applied.get_publisher_count() > 0)))
         return runtime.spin_until(self.executor, matched, self.stop,
                                   self.params['graph_wait_s'])
 
@@ -101,6 +196,21 @@ class EpisodeClient:
             return
         for episode_id, distraction in verdicts:
             self._keep('applied distraction', self.distractions, episode_id, distraction)
+
+    def on_status(self, msg):
+        """Note the episodes a cell reports failed (re-sent by :meth:`evaluate`)."""
+        for status in msg.status:
+            if status.level != status.ERROR:
+                continue
+            values = {kv.key: kv.value for kv in status.values}
+            try:
+                episode_id = int(values.get('episode', ''))
+            except ValueError:
+                self.node.get_logger().warning(f'dropped episode_status without an episode id: '
+                                               f'{status.message!r}')
+                continue
+            if episode_id in self.outstanding and episode_id not in self.completed:
+                self.failed[episode_id] = status.message
 
     def _keep(self, what, received, episode_id, value):
         """Store one result of an outstanding episode; log and drop an unknown or second one."""
@@ -134,23 +244,35 @@ class EpisodeClient:
         stop = self.stop
         episode_ids = [int(e) for e in episode_ids]
         self._expect(episode_ids, clean)
-        todo = list(zip(episode_ids, controllers))
+        controllers = dict(zip(episode_ids, controllers))
+        todo = list(controllers.items())
+        sends = dict.fromkeys(episode_ids, 0)
+        progress = _Progress(self.node.get_logger(), len(episode_ids),
+                             self.params.get('progress_every_s', 0.0))
+        timeout = self.result_timeout_s(len(episode_ids))
         for attempt in range(self.params['max_resends'] + 1):
             for episode_id, controller in todo:
                 publisher.publish(convert.controller_to_joint_state_bytes(controller, episode_id))
+                sends[episode_id] += 1
             self.node.get_logger().debug(f'sent {len(todo)} targets')
-            if runtime.spin_until(self.executor, self._complete, stop,
-                                  self.params['result_timeout_s'], self.subscriptions) or stop:
+
+            def finished():
+                self._resend_failed(publisher, controllers, sends)
+                progress.update(len(self.completed))
+                return self._complete() or all(
+                    self._has_result(e) or (e in self.gave_up) for e in episode_ids)
+            if runtime.spin_until(self.executor, finished, stop, timeout,
+                                  self.subscriptions) or stop:
                 break
-            todo = [(e, c) for e, c in todo if not self._has_result(e)]
+            todo = [(e, c) for e, c in todo if not self._has_result(e) and e not in self.gave_up]
             self.node.get_logger().warning(
                 f'{len(todo)} episode(s) without results after '
-                f'{self.params["result_timeout_s"]} s (attempt {attempt + 1})'
+                f'{timeout:.0f} s (attempt {attempt + 1})'
                 + ('; sending them again' if attempt < self.params['max_resends'] else ''))
         done = [e for e in episode_ids if self._has_result(e)]
         self.node.get_logger().debug(f'{len(done)} results in')
         result = (done, [self.observations.get(e) for e in done],
-                  [dataclasses.replace(self.ground_truths[e],
+                  [dataclasses.replace(self.ground_truths.get(e) or self.placeholder_truth(),
                                        distraction=self.distractions.get(e))
                    for e in done])
         self._expect(())
