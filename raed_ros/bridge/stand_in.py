@@ -29,7 +29,7 @@ def frame_due(cell, fps, frames_sent):
     return cell.steps * fps >= (frames_sent + 1) * cell.config.hz
 
 
-def run(cell, camera, view, controller, fps=30.0, ground_truth=False, moved_threshold=0.05):
+def run(cell, camera, view, controller, fps=30.0, ground_truth=False, moved_threshold=0.02):
     """Reset ``cell``, run ``controller``'s trajectory; return (observation, truth, reason)."""
     cell.reset()
     start = cell.time_s + START_LEAD_S

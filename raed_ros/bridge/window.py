@@ -9,6 +9,13 @@ alone: their centroids at the end, ``moved`` when one's largest displacement
 from its first centroid exceeds ``moved_threshold`` (table units), and for air
 hockey the puck's centroid per frame, resampled (linearly in time) to the
 trajectory samples t = k * duration / samples, k = 1..samples, the simulator's.
+
+The default threshold, 0.02 (a sixth of an observation pixel), sits above the
+camera's noise and below what the simulator counts as moved (0.0125): a resting
+object covers the very same pixels in every frame (displacement exactly 0), and
+a moving one's centroid stayed within 0.01 of its true position on the stand-in
+(test_real_core prints the distribution). At 0.05 two of 50 arrangement
+controllers that nudge an object by 0.025-0.044 were missed.
 """
 
 import numpy as np
@@ -24,7 +31,7 @@ class EpisodeWindow:
     """Frames of one episode, from ``start_s`` to ``end_s`` (camera stamps, seconds)."""
 
     def __init__(self, view, long_exposure, start_s, end_s, ground_truth=False,
-                 trajectory_samples=0, moved_threshold=0.05):
+                 trajectory_samples=0, moved_threshold=0.02):
         """Collect for an episode seen through ``view`` (:class:`raed_ros.bridge.table.TableView`)."""
         self.view = view
         self.long_exposure = long_exposure

@@ -66,7 +66,7 @@ NODE_PARAMETERS = {
     'object_hsv': [],                      # [] = the stand-in's colours (raed_ros.bridge.table)
     'interest_hsv': [],
     'ground_truth': 'none',                # none | camera
-    'moved_threshold': 0.05,               # table units, camera ground truth
+    'moved_threshold': 0.02,               # table units, camera ground truth
     'camera_frame': 'camera',
     'table_frame': 'table',
     'observation_encoding': '32FC1',
