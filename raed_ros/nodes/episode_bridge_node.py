@@ -93,6 +93,7 @@ class Episode:
         self.last_frame = None        # wall clock of the latest frame during the episode
         self.sent_stages = 0
         self.start_s = None
+        self.reset_done = None        # wall clock; targets are checked from a later joint_states
 
 
 def _seconds(stamp):
@@ -127,6 +128,7 @@ class EpisodeBridgeNode(Node):
         self.current = None
         self.camera_info = None
         self.joint_positions = None
+        self.joint_wall = None            # wall clock of the latest joint_states
         self.bad_encodings = set()
         self.bad_sizes = set()
         self.observations = self.create_publisher(Image, topics.OBSERVATION, qos.EPISODE)
@@ -207,6 +209,7 @@ class EpisodeBridgeNode(Node):
         except (ValueError, IndexError):
             return   # a joint_states of other joints (a gripper ...) is no concern of ours
         self.joint_positions = positions
+        self.joint_wall = time.monotonic()
         episode = self.current
         if episode is not None and episode.phase == 'act' and episode.start_angles is not None:
             motion = max(abs(a - b) for a, b in zip(positions, episode.start_angles))
@@ -228,9 +231,6 @@ class EpisodeBridgeNode(Node):
         stamp = _seconds(image.header.stamp)
         if not episode.window.wants(stamp):
             return
-        view = self._view_for(image.width, image.height)
-        if view is None:
-            return
         try:
             rgb = frames.to_rgb(image.height, image.width, image.encoding, image.is_bigendian,
                                 image.step, image.data)
@@ -242,6 +242,9 @@ class EpisodeBridgeNode(Node):
             return
         except ValueError as error:
             self.get_logger().warning(f'dropped camera frame: {error}')
+            return
+        view = self._view_for(image.width, image.height)
+        if view is None:
             return
         episode.window.view = view
         episode.window.add(stamp, rgb)
@@ -285,6 +288,8 @@ class EpisodeBridgeNode(Node):
         episode = self.current
         if episode.phase == 'reset':
             self.step_reset(episode)
+        elif episode.phase == 'joints':
+            self.step_joints(episode)
         elif episode.phase == 'act':
             self.step_act(episode)
 
@@ -299,11 +304,26 @@ class EpisodeBridgeNode(Node):
                                    'start, arm home), then publish std_msgs/Empty on '
                                    'scene_ready')
 
+    def reset_done(self, episode):
+        """The scene is reset: wait for a joint_states from after it, then act."""
+        episode.phase = 'joints'
+        episode.reset_done = time.monotonic()
+        episode.deadline = episode.reset_done + self.params['arm_timeout_s']
+        self.step_joints(episode)
+
+    def step_joints(self, episode):
+        """Start acting once the arm's pose after the reset is known (limits check from it)."""
+        if self.joint_wall is not None and self.joint_wall > episode.reset_done:
+            self.start_act(episode)
+        elif time.monotonic() > episode.deadline:
+            self.fail(episode, f'arm timeout: no joint_states within '
+                      f'{self.params["arm_timeout_s"]} s after the reset')
+
     def step_reset(self, episode):
-        """Wait for the reset; start acting once it is done."""
+        """Wait for the reset; go on once it is done."""
         mode = self.params['reset']
         if mode == 'none' or (mode == 'operator' and self.scene_ready):
-            self.start_act(episode)
+            self.reset_done(episode)
             return
         if mode == 'service':
             if episode.future is None and self.reset_client.service_is_ready():
@@ -314,7 +334,7 @@ class EpisodeBridgeNode(Node):
                     why = 'no response' if response is None else response.message
                     self.fail(episode, f'reset: {self.params["reset_service"]} failed ({why})')
                 else:
-                    self.start_act(episode)
+                    self.reset_done(episode)
                 return
         if time.monotonic() > episode.deadline:
             what = (f'service {self.params["reset_service"]} did not answer'
@@ -386,6 +406,9 @@ class EpisodeBridgeNode(Node):
     def report(self, episode):
         """Publish the episode's observation (and camera ground truth) with its stamp."""
         p = self.params
+        if not episode.moved:
+            self.fail(episode, 'arm timeout: the arm did not move during the episode')
+            return
         truth = None
         if p['ground_truth'] == 'camera':
             truth, reason = episode.window.truth()

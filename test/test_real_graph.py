@@ -1,0 +1,173 @@
+"""
+The real-cell graph: aurora_node + episode_bridge_node + live_cell_node, and bad input.
+
+End to end, a tiny AURORA run goes through the bridge onto the live stand-in
+cell (camera frames, arm commands, reset service, /clock with use_sim_time)
+for both scenarios and both arm interfaces, faster than real time, and writes
+its run directory. Then the bridge alone, with this test as camera and arm:
+refused targets, an unsupported encoding, no frames, frames of another size,
+an arm that does not move; each episode fails clearly and the next one runs.
+"""
+
+import csv
+import json
+import math
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+import pytest
+from raed_ros import run_config
+from raed_ros.aurora.recorder import config_document
+from raed_ros.nodes import cell, convert, qos, topics
+from rclpy.qos import qos_profile_sensor_data
+from sensor_msgs.msg import CameraInfo, Image, JointState
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+pytest_plugins = ['test_nodes_harness']   # the ros_world fixture
+
+# Tiny budget, short episodes (2 s of sim time) at 10 x real time.
+TINY = {'method': 'raed', 'stochasticity': 0.5, 'seed': 3,
+        'aurora.iterations': 2, 'aurora.batch_size': 4,
+        'aurora.first_training_iteration': 2, 'aurora.training_frequency': 2,
+        'aurora.metrics_every': 1, 'aurora.figures': False, 'training.max_epochs': 2,
+        'cell.duration_s': 2.0}
+STAND_IN = {'image_width': 160, 'image_height': 120, 'clock_hz': 50.0}
+# 2 s episodes turn joints 5 x faster than the paper's 10 s ones.
+FAST_ARM = {'max_joint_speed': 10.0}
+GRAPH_TIMEOUT_S = 150.0
+
+
+@pytest.mark.parametrize('scenario, interface', [('air_hockey', 'joint_trajectory'),
+                                                 ('object_arrangement', 'forward_position')])
+def test_aurora_runs_on_the_live_stand_in_through_the_bridge(ros_world, tmp_path, scenario,
+                                                             interface):
+    config = tmp_path / 'tiny.yaml'
+    config.write_text(config_document(run_config.load(None, dict(TINY, scenario=scenario))))
+    out = tmp_path / 'run'
+    commands = cell.stand_in_commands(str(config), out, arm_interface=interface,
+                                      real_time_factor=10.0,
+                                      node_parameters={'live_cell_node': STAND_IN,
+                                                       'episode_bridge_node': FAST_ARM})
+    graph = ros_world.launch(commands)
+    status = graph.wait(GRAPH_TIMEOUT_S)
+    log = '\n'.join(ros_world.lines[-80:])
+    assert status == 0, log
+    for name in ('collection.npz', 'metrics.csv', 'summary.json', 'model.pt'):
+        assert (out / name).is_file(), name
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['iterations'] == 2 and summary['collection_size'] >= 1
+    assert summary['no_move'] is None                      # no clean re-runs: left empty
+    assert summary['no_move_as_happened'] is not None      # camera ground truth
+    with open(out / 'metrics.csv', newline='') as stream:
+        rows = list(csv.DictReader(stream))
+    assert [r['diversity'] for r in rows] == ['', ''] and rows[-1]['diversity_as_happened']
+    with np.load(out / 'collection.npz') as arrays:
+        observations = arrays['observations']
+        assert observations.max() > 0.5                     # the objects are in them
+        starts = np.array([[3.55, 3.0], [2.55, 1.7]])[:arrays['final_positions'].shape[1]]
+        # Camera ground truth: where the objects are, within a fraction of a unit.
+        unmoved = ~arrays['moved'].any(axis=1)
+        if unmoved.any():
+            assert np.abs(arrays['final_positions'][unmoved] - starts).max() < 0.05
+    assert ros_world.log_contains('metrics off')
+    assert not ros_world.log_contains('failed ('), log       # no episode failed
+
+
+# --- the bridge alone, this test as its camera and arm --------------------------------
+
+BRIDGE = {'scenario': 'air_hockey', 'cell.duration_s': 1.0, 'reset': 'none',
+          'arm_interface': 'forward_position', 'camera_timeout_s': 1.0, 'arm_timeout_s': 1.0,
+          'joint_lower': [-3.0] * 4, 'joint_upper': [3.0] * 4}
+
+
+class FakeCell:
+    """This test's camera (any encoding / size) and arm (joint_states), on timers."""
+
+    def __init__(self, world):
+        from raed_ros.cell import live, stand_in_camera
+        self.node = world.node('fake_cell')
+        self.images = self.node.create_publisher(Image, 'image', qos_profile_sensor_data)
+        self.infos = self.node.create_publisher(CameraInfo, 'camera_info',
+                                                qos_profile_sensor_data)
+        self.joints = self.node.create_publisher(JointState, 'joint_states', 10)
+        self.commands = self.node.create_publisher(JointState, topics.CONTROLLER_TARGETS,
+                                                   qos.EPISODE)
+        self.statuses, self.observations = {}, {}
+        self.node.create_subscription(DiagnosticArray, 'episode_status', self.on_status,
+                                      qos.EPISODE)
+        self.node.create_subscription(Image, topics.OBSERVATION, self.on_observation,
+                                      qos.EPISODE)
+        scene = live.LiveCell('air_hockey')
+        self.camera = stand_in_camera.CameraModel(width=320, height=240)
+        self.rgb = stand_in_camera.render(self.camera, *scene.scene(), 1)
+        scene.close()
+        self.encoding, self.info_size, self.moving = None, (640, 480), True
+        self.node.create_timer(0.03, self.tick)
+
+    def tick(self):
+        stamp = self.node.get_clock().now().to_msg()
+        if self.moving:
+            angle = math.sin(time.monotonic())
+            self.joints.publish(JointState(name=[f'joint_{i}' for i in range(1, 5)],
+                                           position=[angle, 0.0, 0.0, 0.0]))
+        if self.encoding is None:
+            return
+        info = CameraInfo(width=self.info_size[0], height=self.info_size[1])
+        info.header.stamp = stamp
+        self.infos.publish(info)
+        image = Image(height=240, width=320, encoding=self.encoding, step=960)
+        image.header.stamp = stamp
+        image.data = self.rgb.tobytes()
+        self.images.publish(image)
+
+    def on_status(self, msg):
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            self.statuses[int(values['episode'])] = status.message
+
+    def on_observation(self, msg):
+        episode_id, observation = convert.image_to_observation(msg)
+        self.observations[episode_id] = observation
+
+    def send(self, episode_id, controller=(0.5, 0.6, 0.5, 0.5)):
+        self.commands.publish(convert.controller_to_joint_state(list(controller), episode_id))
+
+
+def test_bridge_fails_bad_episodes_clearly_and_goes_on(ros_world):
+    from raed_ros.nodes.launcher import module_command, node_arguments
+    ros_world.launch({'episode_bridge_node': module_command('episode_bridge_node')
+                      + node_arguments(parameters=BRIDGE)}, main='episode_bridge_node')
+    fake = FakeCell(ros_world)
+    ros_world.spin_until(lambda: fake.commands.get_subscription_count() > 0
+                         and fake.images.get_subscription_count() > 0, 30.0, 'the bridge')
+
+    def outcome(episode_id, timeout_s=20.0):
+        ros_world.spin_until(lambda: episode_id in fake.statuses
+                             or episode_id in fake.observations, timeout_s,
+                             f'episode {episode_id}')
+        return fake.statuses.get(episode_id)
+
+    fake.send(1, (0.9999, 0.5, 0.5, 0.5))              # 3.14 rad > joint_upper 3.0
+    assert outcome(1).startswith('refused') and 'joint_1' in outcome(1)
+    fake.encoding = 'yuv422'
+    fake.send(2)
+    fake.send(3)
+    assert 'unsupported encoding' in outcome(2) and 'unsupported encoding' in outcome(3)
+    assert sum('unsupported image encoding' in line for line in ros_world.lines) == 1
+    fake.encoding = None                                # no frames at all
+    fake.send(4)
+    assert outcome(4).startswith('camera timeout')
+    fake.encoding = 'rgb8'                              # frames of another size
+    fake.send(5)
+    ros_world.spin_until(lambda: ros_world.log_contains('until camera_info matches'), 20.0,
+                         'the size warning')
+    fake.info_size = (320, 240)                          # camera_info now agrees
+    assert outcome(5) is None
+    assert fake.observations[5].max() > 0.99             # the puck, through the rescaled corners
+    fake.moving = False                                  # the arm stands still
+    fake.send(6)
+    assert outcome(6).startswith('arm timeout')
+    fake.moving = True
+    fake.send(7)
+    assert outcome(7) is None                           # and the bridge goes on
