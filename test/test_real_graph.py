@@ -171,3 +171,25 @@ def test_bridge_fails_bad_episodes_clearly_and_goes_on(ros_world):
     fake.moving = True
     fake.send(7)
     assert outcome(7) is None                           # and the bridge goes on
+
+
+def test_failed_episodes_are_resent_then_told_without(ros_world, tmp_path):
+    # Joint limits of +-2.6 rad refuse about half of the controllers (a value
+    # beyond 0.914 or below 0.086): each is reported on episode_status, re-sent
+    # once (max_resends 1), refused again and told to AURORA without a result.
+    config = tmp_path / 'tiny.yaml'
+    config.write_text(config_document(run_config.load(None, dict(TINY, scenario='air_hockey'))))
+    out = tmp_path / 'run'
+    bridge = dict(FAST_ARM, joint_lower=[-2.6] * 4, joint_upper=[2.6] * 4)
+    commands = cell.stand_in_commands(
+        str(config), out, real_time_factor=10.0,
+        node_parameters={'live_cell_node': STAND_IN, 'episode_bridge_node': bridge,
+                         'aurora_node': {'max_resends': 1}})
+    status = ros_world.launch(commands).wait(GRAPH_TIMEOUT_S)
+    log = '\n'.join(ros_world.lines[-80:])
+    assert status == 0, log
+    assert ros_world.log_contains('; sending it again'), log
+    assert ros_world.log_contains('telling AURORA without it'), log
+    with open(out / 'metrics.csv', newline='') as stream:
+        rejected = sum(int(row['rejected']) for row in csv.DictReader(stream))
+    assert rejected >= 1
