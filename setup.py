@@ -30,6 +30,8 @@ setup(
             'simulator_node = raed_ros.nodes.simulator_node:main',
             'distraction_node = raed_ros.nodes.distraction_node:main',
             'aurora_node = raed_ros.nodes.aurora_node:main',
+            'live_cell_node = raed_ros.nodes.live_cell_node:main',
+            'episode_bridge_node = raed_ros.nodes.episode_bridge_node:main',
         ],
     },
 )

@@ -16,12 +16,14 @@ COMMANDS = {
     'run': ('raed_ros.aurora.run', 'one AURORA run in-process (resumable)'),
     'cell': ('raed_ros.nodes.cell', 'start the ROS 2 node graph and run AURORA through it'),
     'experiment': ('raed_ros.experiment.sweep', 'the stochasticity sweep with its figures'),
+    'calibrate': ('raed_ros.bridge.calibrate', 'find the table corners for episode_bridge_node'),
 }
 BENCHMARKS = {
     'sim': ('raed_ros.bench.sim', 'episodes per second, batched vs one at a time'),
     'train': ('raed_ros.bench.train', 'seconds per training epoch, fast path vs float32'),
     'search': ('raed_ros.bench.search', 'collection add / rebuild cost and search share'),
     'graph': ('raed_ros.bench.graph', 'ROS graph overhead over the in-process run'),
+    'real': ('raed_ros.bench.real', 'episodes per second of the real-cell graph on the stand-in'),
 }
 
 

@@ -214,3 +214,23 @@ def test_arm_plan_refuses_targets_outside_the_limits_or_too_fast():
         arm.ArmLimits(joint_names=('a', 'a', 'b', 'c'))
     with pytest.raises(ValueError, match='lower'):
         arm.ArmLimits(lower=(1.0,) * 4, upper=(0.0,) * 4)
+
+
+def test_calibration_finds_the_stand_in_corners_and_they_serve_the_bridge():
+    from raed_ros.bridge import calibrate
+    camera = stand_in_camera.CameraModel()
+    cell = live.LiveCell('object_arrangement')
+    found = calibrate.find_corners(stand_in_camera.render(camera, *cell.scene(), 2))
+    assert np.abs(found - camera.table_corners()).max() < 1.0
+    calibrated = table.TableView(found, (640, 480), stand_in.default_view(
+        'object_arrangement', camera).object_boxes)
+    rng = np.random.default_rng(8)
+    for _ in range(3):
+        controller = rng.random(8)
+        observed, _, _ = stand_in.run(cell, camera, calibrated, controller)
+        expected = run_episode('object_arrangement', controller)
+        assert max(centroid_errors(observed, expected.observation,
+                                   expected.ground_truth.final_positions)) < 1.0
+    cell.close()
+    assert calibrate.order_corners([(5, 1), (1, 1), (0, 9), (6, 9)]).tolist() == [
+        [0, 9], [6, 9], [5, 1], [1, 1]]
