@@ -96,6 +96,35 @@ class Episode:
         self.reset_done = None        # wall clock; targets are checked from a later joint_states
 
 
+def declare_parameters(node, defaults):
+    """
+    Declare node parameters with dynamic typing; return their values as a dict.
+
+    A lab's YAML writes ``10`` for a float and ``[0, 0, ...]`` for a float list;
+    typed declarations would refuse both. Lists come back as lists (an unset
+    empty list as ``[]``), numbers keep the type of their default's kind.
+    """
+    import array
+    from rcl_interfaces.msg import ParameterDescriptor
+    dynamic = ParameterDescriptor(dynamic_typing=True)
+    values = {}
+    for name, default in defaults.items():
+        node.declare_parameter(name, default if default != [] else None, dynamic)
+        value = node.get_parameter(name).value
+        if value is None and default == []:
+            value = []
+        if isinstance(value, (array.array, tuple)):
+            value = list(value)
+        if isinstance(default, float) and isinstance(value, int) \
+                and not isinstance(value, bool):
+            value = float(value)
+        if isinstance(default, list) and not isinstance(value, list) or \
+                not isinstance(default, list) and type(value) is not type(default):
+            raise ValueError(f'{name}: expected a {type(default).__name__}, got {value!r}')
+        values[name] = value
+    return values
+
+
 def _seconds(stamp):
     return stamp.sec + stamp.nanosec * 1e-9
 
@@ -109,7 +138,7 @@ class EpisodeBridgeNode(Node):
         from raed_ros.bridge import arm, table
         from raed_ros.cell import scenario_spec
         self.run = runtime.declare_run_parameters(self, sections=('cell',))
-        self.params = p = runtime.declare_node_parameters(self, NODE_PARAMETERS)
+        self.params = p = declare_parameters(self, NODE_PARAMETERS)
         runtime.warn_undeclared(self)
         self.spec = scenario_spec(self.run.scenario)
         for name, allowed in (('reset', RESET_MODES), ('arm_interface', tuple(DEFAULT_CONTROLLERS)),

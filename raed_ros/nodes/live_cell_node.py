@@ -73,7 +73,8 @@ class LiveCellNode(Node):
         super().__init__('live_cell_node')
         from raed_ros.cell import live, stand_in_camera
         self.run = runtime.declare_run_parameters(self, sections=('cell',))
-        self.params = runtime.declare_node_parameters(self, NODE_PARAMETERS)
+        from raed_ros.nodes.episode_bridge_node import declare_parameters
+        self.params = declare_parameters(self, NODE_PARAMETERS)
         runtime.warn_undeclared(self)
         p = self.params
         for name in ('real_time_factor', 'fps', 'joint_state_hz', 'clock_hz'):
