@@ -31,7 +31,7 @@ def add_arguments(parser):
     parser.add_argument('--arm-interface', default='joint_trajectory',
                         choices=('joint_trajectory', 'forward_position'))
     parser.add_argument('--real-time-factor', type=float, default=0.0,
-                        help='the cell\'s pace, sim s per wall s (0: as fast as it can)')
+                        help="the cell's pace, sim s per wall s (0: as fast as it can)")
     parser.add_argument('--width', type=int, default=640)
     parser.add_argument('--height', type=int, default=480)
     parser.add_argument('--seed', type=int, default=0)

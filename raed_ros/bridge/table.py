@@ -34,7 +34,7 @@ DEFAULT_INTEREST_HSV = {'object_arrangement': (5, 120, 80, 25, 255, 255,
 
 
 def hsv_boxes(values, field):
-    """Return flat HSV numbers as a list of (low, high) uint8 triples; ValueError naming ``field``."""
+    """Return flat HSV numbers as (low, high) uint8 triples; ValueError naming ``field``."""
     values = [float(v) for v in values]
     if not values or len(values) % 6:
         raise ValueError(f'{field}: expected 6 numbers per HSV box (h, s, v low then high), '

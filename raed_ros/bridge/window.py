@@ -32,7 +32,7 @@ class EpisodeWindow:
 
     def __init__(self, view, long_exposure, start_s, end_s, ground_truth=False,
                  trajectory_samples=0, moved_threshold=0.02):
-        """Collect for an episode seen through ``view`` (:class:`raed_ros.bridge.table.TableView`)."""
+        """Collect an episode seen through ``view`` (a ``TableView``)."""
         self.view = view
         self.long_exposure = long_exposure
         self.start_s, self.end_s = float(start_s), float(end_s)
@@ -46,7 +46,7 @@ class EpisodeWindow:
 
     @property
     def complete(self):
-        """True once the frame at the window's end was seen."""
+        """Return True once the frame at the end of the window was seen."""
         return self.final is not None
 
     def wants(self, stamp_s):
@@ -77,7 +77,7 @@ class EpisodeWindow:
             self.final = self.exposure if self.long_exposure else observation
 
     def observation(self):
-        """Return the episode's 40 x 40 observation (None until :attr:`complete`)."""
+        """Return the episode's 40 x 40 image, or None until :attr:`complete`."""
         return self.final
 
     def truth(self):

@@ -51,7 +51,7 @@ class LiveCell:
 
     @property
     def time_s(self):
-        """Simulated seconds since start."""
+        """Return the simulated seconds since start."""
         return self.steps * self.config.dt
 
     def step_of(self, time_s):
@@ -77,8 +77,9 @@ class LiveCell:
         replaces any trajectory or command in progress, as a
         joint_trajectory_controller does.
         """
-        start = self.steps if start_time_s is None else max(self.steps,
-                                                          self.step_of(start_time_s))
+        start = self.steps
+        if start_time_s is not None:
+            start = max(start, self.step_of(start_time_s))
         schedule, last = [], -1.0
         for time_from_start, angles in points:
             if not time_from_start > last:

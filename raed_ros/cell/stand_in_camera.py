@@ -117,10 +117,8 @@ def _box(x, y, half_w, half_h, angle=0.0):
     return [(x + c * u - s * v, y + s * u + c * v) for u, v in corners]
 
 
-_UNIT_CIRCLE = np.column_stack([np.cos(np.linspace(0, 2 * np.pi, CIRCLE_VERTICES,
-                                                    endpoint=False)),
-                                np.sin(np.linspace(0, 2 * np.pi, CIRCLE_VERTICES,
-                                                   endpoint=False))])
+_ANGLES = np.linspace(0, 2 * np.pi, CIRCLE_VERTICES, endpoint=False)
+_UNIT_CIRCLE = np.column_stack([np.cos(_ANGLES), np.sin(_ANGLES)])
 
 
 @functools.lru_cache(maxsize=4)

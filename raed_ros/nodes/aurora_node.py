@@ -148,7 +148,7 @@ def partial_recorder(node):
             return {}     # nothing is re-run: no clean_* arrays, no figures from them
 
         def measure(self, search):
-            values = {name: None for name in metrics.metric_names(self.scenario)}
+            values = dict.fromkeys(metrics.metric_names(self.scenario))
             if len(search.collection) and node.params['ground_truth']:
                 c = search.collection
                 values.update(metrics.compute(self.scenario, c['final_positions'], c['moved'],

@@ -52,7 +52,7 @@ NODE_PARAMETERS = {
     'reset_timeout_s': 10.0,               # service call, or the operator's scene_ready
     'operator_timeout_s': 300.0,
     'arm_interface': 'joint_trajectory',   # joint_trajectory | forward_position
-    'controller': '',                      # '' = joint_trajectory_controller / forward_position_controller
+    'controller': '',                      # '': DEFAULT_CONTROLLERS[arm_interface]
     'joint_names': ['joint_1', 'joint_2', 'joint_3', 'joint_4'],
     'joint_lower': [-math.pi] * 4,
     'joint_upper': [math.pi] * 4,
@@ -141,7 +141,8 @@ class EpisodeBridgeNode(Node):
         self.params = p = declare_parameters(self, NODE_PARAMETERS)
         runtime.warn_undeclared(self)
         self.spec = scenario_spec(self.run.scenario)
-        for name, allowed in (('reset', RESET_MODES), ('arm_interface', tuple(DEFAULT_CONTROLLERS)),
+        interfaces = tuple(DEFAULT_CONTROLLERS)
+        for name, allowed in (('reset', RESET_MODES), ('arm_interface', interfaces),
                               ('ground_truth', ('none', 'camera')),
                               ('observation_encoding', convert.OBSERVATION_ENCODINGS)):
             if p[name] not in allowed:
@@ -223,7 +224,7 @@ class EpisodeBridgeNode(Node):
         self.queue[episode_id] = controller
 
     def on_scene_ready(self, _msg):
-        """The operator says the scene is reset."""
+        """Note that the operator has reset the scene."""
         self.scene_ready = True
 
     def on_camera_info(self, msg):
@@ -334,7 +335,7 @@ class EpisodeBridgeNode(Node):
                                    'scene_ready')
 
     def reset_done(self, episode):
-        """The scene is reset: wait for a joint_states from after it, then act."""
+        """Go on after a reset: wait for a joint_states from after it, then act."""
         episode.phase = 'joints'
         episode.reset_done = time.monotonic()
         episode.deadline = episode.reset_done + self.params['arm_timeout_s']

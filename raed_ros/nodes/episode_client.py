@@ -95,12 +95,12 @@ class EpisodeClient:
 
     @property
     def with_ground_truth(self):
-        """True when the cell publishes ground truth (a simulator, or a camera's)."""
+        """Return True when the cell publishes ground truth (a simulator, or a camera)."""
         return self.params.get('ground_truth', True)
 
     @property
     def with_clean(self):
-        """True when the cell re-runs clean_targets and says which distractions it applied."""
+        """Return True when the cell re-runs clean_targets and names its applied distractions."""
         return self.params.get('clean_metrics', True)
 
     def result_timeout_s(self, episodes):
