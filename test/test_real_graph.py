@@ -38,17 +38,19 @@ FAST_ARM = {'max_joint_speed': 10.0}
 GRAPH_TIMEOUT_S = 150.0
 
 
-@pytest.mark.parametrize('scenario, interface', [('air_hockey', 'joint_trajectory'),
-                                                 ('object_arrangement', 'forward_position')])
+@pytest.mark.parametrize('scenario, interface, camera_truth', [
+    ('air_hockey', 'joint_trajectory', True),
+    ('object_arrangement', 'forward_position', False)])
 def test_aurora_runs_on_the_live_stand_in_through_the_bridge(ros_world, tmp_path, scenario,
-                                                             interface):
+                                                             interface, camera_truth):
     config = tmp_path / 'tiny.yaml'
     config.write_text(config_document(run_config.load(None, dict(TINY, scenario=scenario))))
     out = tmp_path / 'run'
-    commands = cell.stand_in_commands(str(config), out, arm_interface=interface,
-                                      real_time_factor=10.0,
-                                      node_parameters={'live_cell_node': STAND_IN,
-                                                       'episode_bridge_node': FAST_ARM})
+    bridge = dict(FAST_ARM, ground_truth='camera' if camera_truth else 'none')
+    commands = cell.stand_in_commands(
+        str(config), out, arm_interface=interface, real_time_factor=10.0,
+        node_parameters={'live_cell_node': STAND_IN, 'episode_bridge_node': bridge,
+                         'aurora_node': {'ground_truth': camera_truth}})
     graph = ros_world.launch(commands)
     status = graph.wait(GRAPH_TIMEOUT_S)
     log = '\n'.join(ros_world.lines[-80:])
@@ -58,19 +60,25 @@ def test_aurora_runs_on_the_live_stand_in_through_the_bridge(ros_world, tmp_path
     summary = json.loads((out / 'summary.json').read_text())
     assert summary['iterations'] == 2 and summary['collection_size'] >= 1
     assert summary['no_move'] is None                      # no clean re-runs: left empty
-    assert summary['no_move_as_happened'] is not None      # camera ground truth
     with open(out / 'metrics.csv', newline='') as stream:
         rows = list(csv.DictReader(stream))
-    assert [r['diversity'] for r in rows] == ['', ''] and rows[-1]['diversity_as_happened']
+    assert [r['diversity'] for r in rows] == ['', '']
     with np.load(out / 'collection.npz') as arrays:
-        observations = arrays['observations']
-        assert observations.max() > 0.5                     # the objects are in them
-        starts = np.array([[3.55, 3.0], [2.55, 1.7]])[:arrays['final_positions'].shape[1]]
-        # Camera ground truth: where the objects are, within a fraction of a unit.
-        unmoved = ~arrays['moved'].any(axis=1)
-        if unmoved.any():
-            assert np.abs(arrays['final_positions'][unmoved] - starts).max() < 0.05
-    assert ros_world.log_contains('metrics off')
+        assert arrays['observations'].max() > 0.5           # the objects are in them
+        if camera_truth:
+            starts = np.array([[3.55, 3.0]])
+            unmoved = ~arrays['moved'].any(axis=1)
+            # Camera ground truth: where the objects are, within a fraction of a unit.
+            if unmoved.any():
+                assert np.abs(arrays['final_positions'][unmoved] - starts).max() < 0.05
+    if camera_truth:
+        assert summary['no_move_as_happened'] is not None and rows[-1]['diversity_as_happened']
+        assert ros_world.log_contains('clean_metrics: false')
+    else:
+        assert all(summary[k] is None for k in ('diversity', 'no_move', 'no_move_both',
+                                                 'diversity_as_happened'))
+        assert rows[-1]['no_move_as_happened'] == ''
+        assert ros_world.log_contains('ground_truth: false')
     assert not ros_world.log_contains('failed ('), log       # no episode failed
 
 
