@@ -159,6 +159,7 @@ class EpisodeBridgeNode(Node):
         self.camera_info = None
         self.joint_positions = None
         self.joint_wall = None            # wall clock of the latest joint_states
+        self.latest_stamp_s = 0.0         # the latest joint_states / camera stamp seen
         self.bad_encodings = set()
         self.bad_sizes = set()
         self.observations = self.create_publisher(Image, topics.OBSERVATION, qos.EPISODE)
@@ -242,6 +243,7 @@ class EpisodeBridgeNode(Node):
             return   # a joint_states of other joints (a gripper ...) is no concern of ours
         self.joint_positions = positions
         self.joint_wall = time.monotonic()
+        self.latest_stamp_s = max(self.latest_stamp_s, _seconds(msg.header.stamp))
         episode = self.current
         if episode is not None and episode.phase == 'act' and episode.start_angles is not None:
             motion = max(abs(a - b) for a, b in zip(positions, episode.start_angles))
@@ -261,6 +263,7 @@ class EpisodeBridgeNode(Node):
             return
         episode.last_frame = time.monotonic()
         stamp = _seconds(image.header.stamp)
+        self.latest_stamp_s = max(self.latest_stamp_s, stamp)
         if not episode.window.wants(stamp):
             return
         try:
@@ -306,8 +309,14 @@ class EpisodeBridgeNode(Node):
 
     # --- the episode --------------------------------------------------------------
     def now_s(self):
-        """Return the ROS clock (sim time with use_sim_time) in seconds."""
-        return self.get_clock().now().nanoseconds * 1e-9
+        """
+        Return the ROS clock (sim time with use_sim_time) in seconds.
+
+        Never earlier than the latest driver stamp seen: under load our /clock
+        can lag behind the cell's, and a trajectory stamped in the cell's past
+        would start late, out of step with the camera window.
+        """
+        return max(self.get_clock().now().nanoseconds * 1e-9, self.latest_stamp_s)
 
     def step(self):
         """Advance the episode in progress, or start the next one."""
