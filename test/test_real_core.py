@@ -234,3 +234,13 @@ def test_calibration_finds_the_stand_in_corners_and_they_serve_the_bridge():
     cell.close()
     assert calibrate.order_corners([(5, 1), (1, 1), (0, 9), (6, 9)]).tolist() == [
         [0, 9], [6, 9], [5, 1], [1, 1]]
+
+
+def test_batch_timeout_grows_with_the_cells_episode_time():
+    import types
+    from raed_ros.nodes.episode_client import EpisodeClient
+    client = types.SimpleNamespace(params={'result_timeout_s': 120.0, 'episode_time_s': 12.0})
+    assert EpisodeClient.result_timeout_s(client, 256) == 2 * 256 * 12.0
+    assert EpisodeClient.result_timeout_s(client, 2) == 120.0
+    client.params['episode_time_s'] = 0.0                # a simulator: the fixed timeout
+    assert EpisodeClient.result_timeout_s(client, 256) == 120.0

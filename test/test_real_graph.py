@@ -50,7 +50,8 @@ def test_aurora_runs_on_the_live_stand_in_through_the_bridge(ros_world, tmp_path
     commands = cell.stand_in_commands(
         str(config), out, arm_interface=interface, real_time_factor=10.0,
         node_parameters={'live_cell_node': STAND_IN, 'episode_bridge_node': bridge,
-                         'aurora_node': {'ground_truth': camera_truth}})
+                         'aurora_node': {'ground_truth': camera_truth,
+                                         'progress_every_s': 0.3}})
     graph = ros_world.launch(commands)
     status = graph.wait(GRAPH_TIMEOUT_S)
     log = '\n'.join(ros_world.lines[-80:])
@@ -80,6 +81,7 @@ def test_aurora_runs_on_the_live_stand_in_through_the_bridge(ros_world, tmp_path
         assert rows[-1]['no_move_as_happened'] == ''
         assert ros_world.log_contains('ground_truth: false')
     assert not ros_world.log_contains('failed ('), log       # no episode failed
+    assert ros_world.log_contains('/4 done in') and ros_world.log_contains('ETA'), log
 
 
 # --- the bridge alone, this test as its camera and arm --------------------------------
@@ -201,3 +203,45 @@ def test_failed_episodes_are_resent_then_told_without(ros_world, tmp_path):
     with open(out / 'metrics.csv', newline='') as stream:
         rejected = sum(int(row['rejected']) for row in csv.DictReader(stream))
     assert rejected >= 1
+
+
+def test_live_cell_looks_like_hardware_and_drops_bad_commands(ros_world):
+    from raed_ros.nodes.launcher import module_command, node_arguments
+    from rosgraph_msgs.msg import Clock
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    ros_world.launch({'live_cell_node': module_command('live_cell_node') + node_arguments(
+        parameters={'scenario': 'air_hockey', 'stochasticity': 1.0, 'real_time_factor': 5.0})},
+        main='live_cell_node')
+    node = ros_world.node('hardware_client')
+    seen = {}
+    for msg_type, topic, profile in ((Image, 'image', qos_profile_sensor_data),
+                                     (CameraInfo, 'camera_info', qos_profile_sensor_data),
+                                     (JointState, 'joint_states', 10), (Clock, '/clock', 1)):
+        node.create_subscription(msg_type, topic, lambda m, t=topic: seen.__setitem__(t, m),
+                                 profile)
+    trajectories = node.create_publisher(JointTrajectory,
+                                         'joint_trajectory_controller/joint_trajectory', 10)
+    positions = node.create_publisher(Float64MultiArray, 'forward_position_controller/commands',
+                                      10)
+    reset = node.create_client(Trigger, 'reset_scene')
+    ros_world.spin_until(lambda: len(seen) == 4 and reset.service_is_ready()
+                         and trajectories.get_subscription_count() > 0
+                         and positions.get_subscription_count() > 0, 30.0, 'the live cell')
+    image = seen['image']
+    assert (image.width, image.height, image.encoding) == (640, 480, 'rgb8')
+    assert seen['camera_info'].width == 640 and seen['camera_info'].k[0] > 0
+    assert list(seen['joint_states'].name) == [f'joint_{i}' for i in range(1, 5)]
+    future = reset.call_async(Trigger.Request())
+    ros_world.spin_until(future.done, 10.0, 'reset_scene')
+    assert future.result().success and 'puck' in future.result().message
+    bad = JointTrajectory(joint_names=['a', 'b', 'c', 'd'],
+                          points=[JointTrajectoryPoint(positions=[0.0] * 4)])
+    trajectories.publish(bad)
+    positions.publish(Float64MultiArray(data=[0.0, 0.1]))
+    ros_world.spin_until(lambda: ros_world.log_contains('dropped joint trajectory')
+                         and ros_world.log_contains('dropped position command'), 10.0,
+                         'the bad commands logged')
+    positions.publish(Float64MultiArray(data=[1.0, 0.0, 0.0, 0.0]))   # a good one: it turns
+    ros_world.spin_until(lambda: seen['joint_states'].position[0] > 0.5, 20.0, 'the arm')

@@ -29,7 +29,7 @@ NODE_PARAMETERS = {
     'graph_wait_s': 120.0,                   # give up (exit 1) if the graph is not up by then
     'result_timeout_s': 120.0,               # re-send episodes without results after this
     'max_resends': 2,
-    'observation_reliability': 'reliable',   # best_effort to take a sensor-data camera
+    'observation_reliability': 'reliable',   # best_effort for a best-effort observation publisher
     'bd_frame': 'bd_space',                  # frame_id of the BD point cloud
     # A real cell (episode_bridge_node) has no simulator's extras: false here
     # means the run goes on without ground_truth (metrics empty) or without
