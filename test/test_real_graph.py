@@ -76,8 +76,8 @@ def test_aurora_runs_on_the_live_stand_in_through_the_bridge(ros_world, tmp_path
         assert summary['no_move_as_happened'] is not None and rows[-1]['diversity_as_happened']
         assert ros_world.log_contains('clean_metrics: false')
     else:
-        assert all(summary[k] is None for k in ('diversity', 'no_move', 'no_move_both',
-                                                 'diversity_as_happened'))
+        empty = ('diversity', 'no_move', 'no_move_both', 'diversity_as_happened')
+        assert all(summary[k] is None for k in empty)
         assert rows[-1]['no_move_as_happened'] == ''
         assert ros_world.log_contains('ground_truth: false')
     assert not ros_world.log_contains('failed ('), log       # no episode failed

@@ -197,8 +197,8 @@ class EpisodeBridgeNode(Node):
             size = tuple(int(v) for v in p['corners_image_size'])
         else:
             from raed_ros.cell.stand_in_camera import CameraModel
-            self.get_logger().warning('table_corners_px not set: using the stand-in camera\'s '
-                                      'corners (a real camera needs raed calibrate)')
+            self.get_logger().warning('table_corners_px not set: using the corners of the '
+                                      'stand-in camera (a real camera needs raed calibrate)')
             camera = CameraModel()
             corners, size = camera.table_corners(), (camera.width, camera.height)
         if len(size) != 2 or min(size) < 1:
