@@ -10,7 +10,10 @@ run's details, then ``{"summary": {"episodes_per_s": ..., "sim_time_factor":
 ...}}``: episodes per wall second from the first command to the last result,
 and sim seconds per wall second over the same span (read from /clock). With
 ``--real-time-factor 0`` (the default) the cell runs as fast as the graph
-lets it, so the factor is what this machine reaches.
+lets it, so the factor is what this machine reaches. The cell runs without
+distraction, and each episode line gives the IoU of the observation with the
+simulator's for the same controller (thresholded at 0.5), so a graph too slow
+for its camera (frames lost) shows.
 """
 
 import json
@@ -39,7 +42,7 @@ def add_arguments(parser):
 
 
 def _commands(args):
-    common = {'scenario': args.scenario, 'use_sim_time': True}
+    common = {'scenario': args.scenario, 'use_sim_time': True, 'stochasticity': 0.0}
     cell = dict(common, real_time_factor=args.real_time_factor, image_width=args.width,
                 image_height=args.height)
     bridge = dict(common, arm_interface=args.arm_interface, ground_truth='camera')
@@ -63,10 +66,11 @@ def _measure(args, log):
     node = rclpy.create_node('bench_real')
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    results, clock = {}, [0.0]
+    results, clock, observations = {}, [0.0], {}
 
     def on_image(msg):
-        results[convert.message_episode(msg, Image)] = (time.perf_counter(), 'ok')
+        episode_id, observations[episode_id] = convert.image_to_observation(msg)
+        results[episode_id] = (time.perf_counter(), 'ok')
 
     def on_status(msg):
         for status in msg.status:
@@ -87,8 +91,9 @@ def _measure(args, log):
         rng = np.random.default_rng(args.seed)
         dim = scenario_spec(args.scenario).controller_dim
         started, sim_started = time.perf_counter(), clock[0]
-        for episode_id in range(args.episodes):
-            commands.publish(convert.controller_to_joint_state(rng.random(dim), episode_id))
+        controllers = rng.random((args.episodes, dim))
+        for episode_id, controller in enumerate(controllers):
+            commands.publish(convert.controller_to_joint_state(controller, episode_id))
         while len(results) < args.episodes:
             if time.monotonic() > deadline:
                 raise RuntimeError(f'only {len(results)} of {args.episodes} episodes came back')
@@ -98,9 +103,16 @@ def _measure(args, log):
     finally:
         node.destroy_node()
         rclpy.shutdown()
+    from raed_ros.cell import run_episode
     for episode_id in sorted(results):
         at, outcome = results[episode_id]
-        log({'episode': episode_id, 'done_after_s': round(at - started, 3), 'outcome': outcome})
+        record = {'episode': episode_id, 'done_after_s': round(at - started, 3),
+                  'outcome': outcome}
+        if episode_id in observations:
+            a = observations[episode_id] > 0.5
+            b = run_episode(args.scenario, controllers[episode_id]).observation > 0.5
+            record['iou_with_simulator'] = round(float((a & b).sum() / max((a | b).sum(), 1)), 4)
+        log(record)
     return wall, sim, sum(1 for _, o in results.values() if o == 'ok')
 
 
