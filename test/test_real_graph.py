@@ -22,6 +22,8 @@ from raed_ros.aurora.recorder import config_document
 from raed_ros.nodes import cell, convert, qos, topics
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, JointState
+from std_msgs.msg import Empty
+from std_srvs.srv import Trigger
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 pytest_plugins = ['test_nodes_harness']   # the ros_world fixture
@@ -86,7 +88,8 @@ def test_aurora_runs_on_the_live_stand_in_through_the_bridge(ros_world, tmp_path
 
 # --- the bridge alone, this test as its camera and arm --------------------------------
 
-BRIDGE = {'scenario': 'air_hockey', 'cell.duration_s': 1.0, 'reset': 'none',
+BRIDGE = {'scenario': 'air_hockey', 'cell.duration_s': 1.0, 'reset': 'service',
+          'reset_timeout_s': 1.0,
           'arm_interface': 'forward_position', 'camera_timeout_s': 1.0, 'arm_timeout_s': 1.0,
           'joint_lower': [-3.0] * 4, 'joint_upper': [3.0] * 4}
 
@@ -113,7 +116,13 @@ class FakeCell:
         self.rgb = stand_in_camera.render(self.camera, *scene.scene(), 1)
         scene.close()
         self.encoding, self.info_size, self.moving = None, (640, 480), True
+        self.reset_answer = True
+        self.service = self.node.create_service(Trigger, 'reset_scene', self.on_reset)
         self.node.create_timer(0.03, self.tick)
+
+    def on_reset(self, request, response):
+        response.success, response.message = self.reset_answer, 'gripper stuck'
+        return response
 
     def tick(self):
         stamp = self.node.get_clock().now().to_msg()
@@ -181,6 +190,34 @@ def test_bridge_fails_bad_episodes_clearly_and_goes_on(ros_world):
     fake.moving = True
     fake.send(7)
     assert outcome(7) is None                           # and the bridge goes on
+    fake.reset_answer = False                           # the reset service says no
+    fake.send(8)
+    assert outcome(8) == 'reset: reset_scene failed (gripper stuck)'
+    fake.node.destroy_service(fake.service)             # ... or is gone
+    fake.send(9)
+    assert outcome(9).startswith('reset timeout: service reset_scene did not answer')
+
+
+def test_operator_reset_waits_for_scene_ready(ros_world):
+    from raed_ros.nodes.launcher import module_command, node_arguments
+    parameters = dict(BRIDGE, reset='operator', operator_timeout_s=1.5)
+    ros_world.launch({'episode_bridge_node': module_command('episode_bridge_node')
+                      + node_arguments(parameters=parameters)}, main='episode_bridge_node')
+    fake = FakeCell(ros_world)
+    fake.encoding, fake.info_size = 'rgb8', (320, 240)
+    ready = fake.node.create_publisher(Empty, 'scene_ready', 10)
+    ros_world.spin_until(lambda: fake.commands.get_subscription_count() > 0
+                         and ready.get_subscription_count() > 0, 30.0, 'the bridge')
+    fake.send(1)                                        # nobody resets the scene
+    ros_world.spin_until(lambda: 1 in fake.statuses, 20.0, 'the operator timeout')
+    assert fake.statuses[1] == 'reset timeout: no scene_ready from the operator in time'
+    fake.send(2)
+    ros_world.spin_until(lambda: ros_world.log_contains('episode 2: reset the scene'), 20.0,
+                         'the request to the operator')
+    ready.publish(Empty())
+    ros_world.spin_until(lambda: 2 in fake.observations or 2 in fake.statuses, 20.0,
+                         'episode 2')
+    assert 2 in fake.observations
 
 
 def test_failed_episodes_are_resent_then_told_without(ros_world, tmp_path):
