@@ -144,10 +144,19 @@ def render(camera, link_poses, object_positions, n_objects_of_interest):
     ``object_positions``: (K, 2), the objects of interest first, then a random puck.
     """
     image = _background(camera).copy()
-    for x, y, angle in link_poses:
-        _fill(image, camera, _box(x, y, *paper.ARM_SEGMENT_HALF_SIZE, angle), COLOURS['arm'])
+    polygons = [np.array(_box(x, y, *paper.ARM_SEGMENT_HALF_SIZE, angle))
+                for x, y, angle in link_poses]
+    colours = [COLOURS['arm']] * len(polygons)
     for index, centre in enumerate(np.asarray(object_positions).reshape(-1, 2)):
-        colour = (COLOURS['objects'][index] if index < n_objects_of_interest
-                  else COLOURS['random_puck'])
-        _fill(image, camera, centre + paper.OBJECT_RADIUS * _UNIT_CIRCLE, colour)
+        polygons.append(centre + paper.OBJECT_RADIUS * _UNIT_CIRCLE)
+        colours.append(COLOURS['objects'][index] if index < n_objects_of_interest
+                       else COLOURS['random_puck'])
+    # One projection for every vertex of the frame, then one fill per shape.
+    pixels = np.round(camera.project(np.concatenate(polygons)) * (1 << SUBPIXEL_BITS))
+    pixels = pixels.astype(np.int32)
+    start = 0
+    for polygon, colour in zip(polygons, colours):
+        cv2.fillPoly(image, [pixels[start:start + len(polygon)]], colour, lineType=cv2.LINE_8,
+                     shift=SUBPIXEL_BITS)
+        start += len(polygon)
     return image
