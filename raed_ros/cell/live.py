@@ -27,7 +27,7 @@ from raed_ros import paper
 from raed_ros.cell.config import CellConfig
 from raed_ros.cell.distraction import draw_distraction
 from raed_ros.cell.physics import cp, World
-from raed_ros.cell.scenarios import scenario_spec
+from raed_ros.cell.scenarios import joint_targets, scenario_spec
 
 JOINT_NAMES = tuple(f'joint_{i + 1}' for i in range(paper.NUM_JOINTS))
 
@@ -151,7 +151,6 @@ def stage_points(scenario, controller, config=None):
     The arrangement's two stages end at half time and at the end; air hockey's
     one target is reached by the end (the simulator's stage schedule).
     """
-    from raed_ros.cell.scenarios import joint_targets
     config = CellConfig() if config is None else config
     spec = scenario_spec(scenario)
     controller = np.asarray(controller, dtype=np.float64)
