@@ -20,6 +20,7 @@ import pytest
 from raed_ros import run_config
 from raed_ros.aurora.recorder import config_document
 from raed_ros.nodes import cell, convert, qos, topics
+from rclpy.duration import Duration
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, JointState
 from std_msgs.msg import Empty
@@ -118,6 +119,7 @@ class FakeCell:
         scene.close()
         self.encoding, self.info_size, self.moving = None, (640, 480), True
         self.reset_answer = True
+        self.stamp_offset_s = 0.0                     # a camera on another clock
         self.service = self.node.create_service(Trigger, 'reset_scene', self.on_reset)
         self.node.create_timer(0.03, self.tick)
 
@@ -137,7 +139,8 @@ class FakeCell:
         info.header.stamp = stamp
         self.infos.publish(info)
         image = Image(height=240, width=320, encoding=self.encoding, step=960)
-        image.header.stamp = stamp
+        image.header.stamp = (self.node.get_clock().now()
+                              + Duration(seconds=self.stamp_offset_s)).to_msg()
         image.data = self.rgb.tobytes()
         self.images.publish(image)
 
@@ -191,6 +194,13 @@ def test_bridge_fails_bad_episodes_clearly_and_goes_on(ros_world):
     fake.moving = True
     fake.send(7)
     assert outcome(7) is None                           # and the bridge goes on
+    fake.stamp_offset_s = 1000.0                        # frames from another clock, ahead
+    fake.send(10)
+    assert 'far after the episode window' in outcome(10)
+    fake.stamp_offset_s = -1000.0                       # ... or behind
+    fake.send(11)
+    assert outcome(11).startswith('camera timeout')
+    fake.stamp_offset_s = 0.0
     fake.reset_answer = False                           # the reset service says no
     fake.send(8)
     assert outcome(8) == 'reset: reset_scene failed (gripper stuck)'

@@ -261,10 +261,20 @@ class EpisodeBridgeNode(Node):
         except ValueError as error:
             self.get_logger().warning(f'dropped camera frame: {error}')
             return
-        episode.last_frame = time.monotonic()
         stamp = _seconds(image.header.stamp)
         self.latest_stamp_s = max(self.latest_stamp_s, stamp)
-        if not episode.window.wants(stamp):
+        window = episode.window
+        if window.frames == 0 and stamp > window.end_s + max(1.0, window.end_s - window.start_s):
+            # A camera on another clock (wall stamps, the bridge on sim time, or back).
+            self.fail(episode, f'camera: frame stamped {stamp:.3f} s, far after the episode '
+                      f'window {window.start_s:.3f}-{window.end_s:.3f} s of the ROS clock '
+                      '(use_sim_time the same for camera and bridge?)')
+            return
+        if stamp >= window.start_s - 1.0:
+            # Only frames of the window count as the camera being there: frames
+            # stamped long before it (another clock) end in a camera timeout.
+            episode.last_frame = time.monotonic()
+        if not window.wants(stamp):
             return
         try:
             rgb = frames.to_rgb(image.height, image.width, image.encoding, image.is_bigendian,
@@ -399,7 +409,8 @@ class EpisodeBridgeNode(Node):
         episode.points = points
         episode.phase = 'act'
         episode.start_angles = self.joint_positions
-        needed = max(abs(a - b) for a, b in zip(points[0][1], self.joint_positions or [0.0] * 4))
+        start = self.joint_positions or [0.0] * len(points[0][1])
+        needed = max(abs(a - b) for _, angles in points for a, b in zip(angles, start))
         episode.moved = needed < 2 * self.params['motion_tolerance']   # nothing to move
         episode.deadline = time.monotonic() + self.params['arm_timeout_s']
         episode.last_frame = time.monotonic()
@@ -442,7 +453,8 @@ class EpisodeBridgeNode(Node):
                       else 'the arm did not move')
             self.fail(episode, f'arm timeout: {reason} within {self.params["arm_timeout_s"]} s')
         elif now_wall - episode.last_frame > self.params['camera_timeout_s']:
-            self.fail(episode, f'camera timeout: no frame for {self.params["camera_timeout_s"]} s')
+            self.fail(episode, f'camera timeout: no frame of the episode window for '
+                      f'{self.params["camera_timeout_s"]} s')
 
     def report(self, episode):
         """Publish the episode's observation (and camera ground truth) with its stamp."""
