@@ -6,7 +6,13 @@ per part of the system, each a dataclass of defaults owned by that part:
 
 * ``cell``     -> :class:`raed_ros.cell.CellConfig` (physics choices)
 * ``training`` -> :class:`raed_ros.models.TrainingConfig` (Table 4)
-* ``aurora``   -> :class:`raed_ros.aurora.AuroraConfig` (Table 1)
+* ``aurora``   -> :class:`raed_ros.aurora.AuroraConfig` (Table 1), defined in
+  :mod:`raed_ros.search_config`
+
+The section modules import neither torch nor pymunk, so reading a config is
+cheap (a launcher reads one before anything runs); this module imports nothing
+of the aurora package, whose ``raed run`` imports this one
+(test/test_layering.py checks both).
 
 Files use the ROS 2 parameter-file layout described in :mod:`raed_ros.config`,
 so ``--params-file`` on a node and ``--config`` on ``raed run`` read the same
@@ -17,17 +23,16 @@ import dataclasses
 
 from raed_ros import config as config_io
 from raed_ros import paper
+from raed_ros.cell.config import CellConfig
+from raed_ros.models.training_config import TrainingConfig
+from raed_ros.search_config import AuroraConfig
 
 TOP_LEVEL = ('scenario', 'method', 'stochasticity', 'seed')
+SECTIONS = {'cell': CellConfig, 'training': TrainingConfig, 'aurora': AuroraConfig}
 
 
 def _section_types():
-    # Imported here so that reading a config does not import torch or pymunk
-    # before a run needs them.
-    from raed_ros.aurora import AuroraConfig
-    from raed_ros.cell import CellConfig
-    from raed_ros.models import TrainingConfig
-    return {'cell': CellConfig, 'training': TrainingConfig, 'aurora': AuroraConfig}
+    return dict(SECTIONS)
 
 
 @dataclasses.dataclass

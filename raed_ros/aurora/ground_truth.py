@@ -11,9 +11,11 @@ that npz files and weights-only checkpoints can hold.
 import numpy as np
 
 from raed_ros import paper
+from raed_ros.cell.distraction import KIND_CODES
 
 OBJECTS_OF_INTEREST = {'object_arrangement': 2, 'air_hockey': 1}
-DISTRACTION_KINDS = ('none', 'force', 'puck')
+# Code of each kind in column 'kind' (0: no distraction); the cell's one list.
+DISTRACTION_KINDS = KIND_CODES
 DISTRACTION_COLUMNS = ('kind', 'object_index', 'force_x', 'force_y', 'position_x',
                        'position_y', 'velocity_x', 'velocity_y')
 

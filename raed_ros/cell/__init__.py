@@ -10,15 +10,21 @@ arrangement and air hockey. The API (docs/DESIGN.md, "Cell API")::
     with Simulator('air_hockey') as sim:
         episodes = sim.evaluate(controllers, distractions)
 
-Physics choices and units: docs/CELL.md.
+Physics choices and units: docs/CELL.md. Names are imported on first use
+(:mod:`raed_ros.lazy`): ``CellConfig`` and the distraction draw need no pymunk.
 """
 
-from raed_ros.cell.config import CellConfig, validate_config
-from raed_ros.cell.distraction import Distraction, draw_distraction, validate_distraction
-from raed_ros.cell.episode import Episode, GroundTruth, run_episode
-from raed_ros.cell.scenarios import scenario_spec, ScenarioSpec, validate_controllers
-from raed_ros.cell.simulator import Simulator
+from raed_ros import lazy
 
-__all__ = ['CellConfig', 'Distraction', 'Episode', 'GroundTruth', 'ScenarioSpec', 'Simulator',
-           'draw_distraction', 'run_episode', 'scenario_spec', 'validate_config',
-           'validate_controllers', 'validate_distraction']
+_EXPORTS = {
+    'CellConfig': 'raed_ros.cell.config', 'validate_config': 'raed_ros.cell.config',
+    'Distraction': 'raed_ros.cell.distraction', 'draw_distraction': 'raed_ros.cell.distraction',
+    'validate_distraction': 'raed_ros.cell.distraction',
+    'Episode': 'raed_ros.cell.episode', 'GroundTruth': 'raed_ros.cell.episode',
+    'run_episode': 'raed_ros.cell.episode',
+    'scenario_spec': 'raed_ros.cell.scenarios', 'ScenarioSpec': 'raed_ros.cell.scenarios',
+    'validate_controllers': 'raed_ros.cell.scenarios',
+    'Simulator': 'raed_ros.cell.simulator',
+}
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = lazy.exports(globals(), _EXPORTS)

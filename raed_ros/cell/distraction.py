@@ -24,7 +24,14 @@ from raed_ros.cell.scenarios import object_mass, scenario_spec
 # One 100 Hz step, the prototype's step: an arrangement object gets up to
 # 4.5 table units/s (sliding ~2.5 under damping 1.8), a random puck up to 1.3.
 FORCE_STEP_S = 0.01
+# The one list of distraction kinds: validation here, the physics (World._apply),
+# the collection's stored codes (KIND_CODES) and the messages all read it. A new
+# kind goes at the end, so that codes in files written before keep their meaning.
 KINDS = ('force', 'puck')
+# Numeric code of a kind in stored collections (raed_ros.aurora.ground_truth):
+# the index in this tuple, 0 for an episode without a distraction.
+NO_DISTRACTION = 'none'
+KIND_CODES = (NO_DISTRACTION,) + KINDS
 # Free position for a random puck: this far from the table walls, the other
 # puck and the straight arm at t = 0, so it never starts overlapping anything.
 FREE_MARGIN = 0.05

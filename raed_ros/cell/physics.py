@@ -39,6 +39,7 @@ import pymunk.batch
 
 from raed_ros import paper
 from raed_ros.cell import native
+from raed_ros.cell.distraction import KINDS
 from raed_ros.cell.scenarios import joint_targets, object_mass, scenario_spec
 
 cp = pymunk.cp
@@ -135,7 +136,11 @@ class World:
             for body in self.objects:
                 self._add_damping(body)
         if distraction is not None:
-            self._apply(distraction)
+            try:
+                self._apply(distraction)
+            except ValueError:
+                self.close()
+                raise
 
     # --- building ---------------------------------------------------------
     def _shape(self, shape, group=0):
@@ -213,11 +218,20 @@ class World:
             cp.cpBodySetVelocityUpdateFunc(body, _python_damped_velocity)
 
     def _apply(self, distraction):
+        """
+        Apply ``distraction`` as the episode's initial condition.
+
+        One branch per entry of :data:`raed_ros.cell.distraction.KINDS`; any other
+        kind is an error, not silently a puck.
+        """
         if distraction.kind == 'force':
             cp.cpBodySetVelocity(self.objects[distraction.object_index],
                                  tuple(distraction.velocity))
-        else:
+        elif distraction.kind == 'puck':
             self._add_object(distraction.position, distraction.velocity)
+        else:
+            raise ValueError(f'distraction.kind: expected one of {KINDS}, '
+                             f'got {distraction.kind!r}')
 
     # --- running ----------------------------------------------------------
     def set_targets(self, controller_stage):

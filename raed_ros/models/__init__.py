@@ -2,10 +2,21 @@
 Representation learners: AE, RAED, RAED-KLPENALTY and RAED-LINPENALTY (issue 3).
 
 The Models API of docs/DESIGN.md; architectures and open choices in docs/MODELS.md.
+:class:`Representation` is the protocol the search depends on; the four methods
+implement it (:mod:`raed_ros.models.representation`), and so may a learner of
+one's own. Names are imported on first use (:mod:`raed_ros.lazy`), so
+``TrainingConfig`` is readable without torch.
 """
 
-from raed_ros.models.representation import make_representation, Representation
-from raed_ros.models.training import TrainReport
-from raed_ros.models.training_config import TrainingConfig
+from raed_ros import lazy
 
-__all__ = ['make_representation', 'Representation', 'TrainingConfig', 'TrainReport']
+_EXPORTS = {
+    'Representation': 'raed_ros.models.protocol', 'FitReport': 'raed_ros.models.protocol',
+    'LEARNERS': 'raed_ros.models.representation',
+    'make_representation': 'raed_ros.models.representation',
+    'NetworkRepresentation': 'raed_ros.models.representation',
+    'TrainReport': 'raed_ros.models.training',
+    'TrainingConfig': 'raed_ros.models.training_config',
+}
+__all__ = sorted(_EXPORTS)
+__getattr__, __dir__ = lazy.exports(globals(), _EXPORTS)

@@ -13,7 +13,9 @@ import pathlib
 from typing import Optional
 
 from raed_ros import paper
-import torch
+
+# torch is imported by the functions that use it, not here: a run config holds this
+# section, and reading one (the launcher, ``raed cell``) must not pay torch's import.
 
 # Table 4 says "Validation Set Size (% of total dataset): 80%". Holding out 80% would
 # train on a fifth of the collection, the opposite of the usual practice and of a
@@ -124,6 +126,7 @@ def torch_threads(count):
     if count is None:
         yield
         return
+    import torch
     previous = torch.get_num_threads()
     torch.set_num_threads(count)
     try:
@@ -134,6 +137,7 @@ def torch_threads(count):
 
 def resolve_device(config):
     """Return the torch device of ``config``: 'auto' asks torch whether CUDA is there."""
+    import torch
     if config.device == 'auto':
         return torch.device('cuda' if torch.cuda.is_available() else 'cpu')
     device = torch.device(config.device)
@@ -161,6 +165,7 @@ def cpu_has_native_bfloat16():
 
 def autocast_dtype(config, device):
     """Return the autocast dtype of the fast path on ``device``, or None for float32."""
+    import torch
     if not config.fast_path or config.fast_dtype == 'float32':
         return None
     if config.fast_dtype == 'bfloat16':
