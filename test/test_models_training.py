@@ -93,7 +93,9 @@ def test_split_cap_and_warm_start():
 
 def test_penalties_shrink_the_latent_spread():
     controllers, images = bars(64, seed=3)
-    config = dataclasses.replace(CPU, max_epochs=4, early_stopping=False, penalty_weight=30.0)
+    # The penalties shrink the latent (for RAED-KL its mean; its sampled BD has sigma ~ 1).
+    config = dataclasses.replace(CPU, max_epochs=4, early_stopping=False, penalty_weight=30.0,
+                                 kl_bd='mean')
     spread = {}
     for method in ('raed', 'raed-lin', 'raed-kl'):
         rep = make_representation(method, 'object_arrangement', config, seed=5)

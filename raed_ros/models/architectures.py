@@ -233,6 +233,28 @@ def from_dict(values):
         raise ValueError(f'architecture: not a valid table: {error}') from error
 
 
+def image_networks(arch):
+    """Return the AE's ``(encoder, decoder)``: image -> latent -> image (Table 2 / 3)."""
+    if arch.ae_encoder[-1][0] != LATENT_DIM:
+        raise ValueError(f'ae_encoder: last row must have {LATENT_DIM} filters')
+    return (ImageEncoder(arch.ae_encoder), ImageDecoder(arch.ae_decoder, name='ae_decoder'))
+
+
+def controller_networks(arch, outputs=LATENT_DIM):
+    """
+    Return a RAED's ``(encoder, decoder)``: controller -> ``outputs`` values -> image.
+
+    The latent the decoder reads has ``LATENT_DIM`` values; an encoder may output
+    more (RAED-KLPENALTY: a mean and a log-variance, twice as many).
+    """
+    widths = list(arch.raed_encoder)
+    if widths[-1] != LATENT_DIM:
+        raise ValueError(f'raed_encoder: output layer must have {LATENT_DIM} neurons')
+    widths[-1] = outputs
+    return (ControllerEncoder(arch.controller_dim, widths),
+            ImageDecoder(arch.raed_decoder, name='raed_decoder'))
+
+
 def build_networks(method, scenario_or_architecture):
     """
     Return ``(encoder, decoder)`` for ``method`` from a scenario's table.
@@ -241,21 +263,15 @@ def build_networks(method, scenario_or_architecture):
     :class:`Architecture`. ``ae`` encodes images; ``raed``, ``raed-kl`` and
     ``raed-lin`` encode controllers (``raed-kl``'s encoder outputs mean and
     log-variance, twice the latent size). All decoders share :class:`ImageDecoder`.
+    The learners call :func:`image_networks` / :func:`controller_networks` directly.
     """
     arch = scenario_or_architecture
     if not isinstance(arch, Architecture):
         arch = architecture(arch)
     if method == 'ae':
-        if arch.ae_encoder[-1][0] != LATENT_DIM:
-            raise ValueError(f'ae_encoder: last row must have {LATENT_DIM} filters')
-        return (ImageEncoder(arch.ae_encoder),
-                ImageDecoder(arch.ae_decoder, name='ae_decoder'))
-    if method in ('raed', 'raed-kl', 'raed-lin'):
-        widths = list(arch.raed_encoder)
-        if widths[-1] != LATENT_DIM:
-            raise ValueError(f'raed_encoder: output layer must have {LATENT_DIM} neurons')
-        if method == 'raed-kl':
-            widths[-1] = 2 * LATENT_DIM
-        return (ControllerEncoder(arch.controller_dim, widths),
-                ImageDecoder(arch.raed_decoder, name='raed_decoder'))
+        return image_networks(arch)
+    if method in ('raed', 'raed-lin'):
+        return controller_networks(arch)
+    if method == 'raed-kl':
+        return controller_networks(arch, outputs=2 * LATENT_DIM)
     raise ValueError(f'method: unknown {method!r}; expected one of {paper.METHODS}')

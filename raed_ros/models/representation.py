@@ -1,14 +1,22 @@
 """
-A representation learner that gives each controller its behavioural descriptor (BD).
+The paper's representation learners: one class per method, one training loop.
 
-One class covers the four methods of the paper, which differ only in the encoder's
-input and the penalty P of the loss (Sec. 3):
+The four methods of the paper differ only in the encoder's input, the latent
+they read from the encoder and the penalty P of the loss (Sec. 3). Each is a
+subclass of :class:`NetworkRepresentation` (which holds Table 4's training) that
+says just that, and each implements :class:`raed_ros.models.Representation`:
 
-* ``ae``: image x -> z -> image, loss Eq. 1 (the BD comes from the observation);
-* ``raed``: controller a -> z -> predicted image, loss C of Eq. 2;
-* ``raed-kl`` (RAED-KLPENALTY): the encoder outputs a mean and a log-variance, z is
-  sampled in training, loss C + KL; the BD is the mean;
-* ``raed-lin`` (RAED-LINPENALTY): loss C + ||z||^2.
+* :class:`AutoEncoder`, ``ae``: image x -> z -> image, loss Eq. 1 (the BD comes
+  from the observation);
+* :class:`RAED`, ``raed``: controller a -> z -> predicted image, loss C of Eq. 2;
+* :class:`RAEDKLPenalty`, ``raed-kl`` (RAED-KLPENALTY): the encoder outputs a mean
+  and a log-variance, z is sampled in training, loss C + KL; the BD is sampled
+  from N(mean, variance) too (Sec. 3, 4.4), with a draw keyed by (seed, the
+  controller, the encoding round) so it is reproducible; ``training.kl_bd: mean``
+  gives the mean instead;
+* :class:`RAEDLinPenalty`, ``raed-lin`` (RAED-LINPENALTY): loss C + ||z||^2.
+
+:data:`LEARNERS` maps the method names of a run config to the classes.
 """
 
 import dataclasses
@@ -25,28 +33,39 @@ from raed_ros.models.training_config import torch_threads, TrainingConfig
 import torch
 
 FORMAT = 'raed_ros.models.representation/1'
-CONTROLLER_METHODS = ('raed', 'raed-kl', 'raed-lin')
+# RAED-KLPENALTY's BD draws come from their own stream of the seed, apart from the
+# generator of initialisation, splits and shuffles (so those stay as they were).
+KL_BD_STREAM = 0x4B4C4244
 # Rounding of a renderer may leave a pixel a hair outside [0, 1]; such values are
 # clipped, anything further out is an error.
 PIXEL_SLACK = 1e-5
 
 
-class Representation:
-    """AE / RAED / RAED-KLPENALTY / RAED-LINPENALTY with Table 4's training."""
+class NetworkRepresentation:
+    """
+    An encoder-decoder trained as Table 4 prescribes; subclasses pick the method.
 
-    def __init__(self, method, scenario='air_hockey', config=None, seed=0, architecture=None):
+    A subclass sets :attr:`method` and :attr:`uses_controllers`, builds its
+    networks in :meth:`_networks` and, when its latent is not the encoder's
+    output, overrides :meth:`_latent`.
+    """
+
+    method = None            # the run config's name of the method
+    uses_controllers = True  # the encoder reads controllers (RAED) or images (AE)
+
+    def __init__(self, scenario='air_hockey', config=None, seed=0, architecture=None):
         """
-        Build the networks of ``method`` for ``scenario`` from ``seed`` (untrained).
+        Build the networks for ``scenario`` from ``seed`` (untrained).
 
         ``architecture`` replaces the scenario's table (Table 2 / 3) by another
         :class:`~raed_ros.models.architectures.Architecture`; small tables keep
         tests fast. It is saved with the weights.
         """
-        if method not in paper.METHODS:
-            raise ValueError(f'method: unknown {method!r}; expected one of {paper.METHODS}')
+        if self.method is None:
+            raise TypeError('NetworkRepresentation is abstract; build a method with '
+                            f'make_representation (one of {tuple(LEARNERS)})')
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
             raise ValueError(f'seed: must be a non-negative integer, got {seed!r}')
-        self.method = method
         self.scenario = scenario
         self.architecture = architectures.architecture(scenario)
         if architecture is not None:
@@ -70,7 +89,7 @@ class Representation:
     # --- construction -----------------------------------------------------------
     def _build(self, init_seed):
         with training.seeded_torch(init_seed):
-            encoder, decoder = architectures.build_networks(self.method, self.architecture)
+            encoder, decoder = self._networks(self.architecture)
         self.encoder = encoder.to(self.device)
         self.decoder = decoder.to(self.device)
         if self.config.fast_path:
@@ -82,10 +101,9 @@ class Representation:
             list(self.encoder.parameters()) + list(self.decoder.parameters()),
             lr=self.config.learning_rate, betas=tuple(self.config.adam_betas))
 
-    @property
-    def uses_controllers(self):
-        """Tell whether the encoder reads controllers (RAED variants) or images (AE)."""
-        return self.method in CONTROLLER_METHODS
+    def _networks(self, architecture):
+        """Return the untrained ``(encoder, decoder)`` of this method."""
+        raise NotImplementedError
 
     # --- inputs -------------------------------------------------------------------
     def _check(self, controllers, observations, need_observations):
@@ -119,18 +137,12 @@ class Representation:
 
     # --- forward --------------------------------------------------------------------
     def _latent(self, inputs, sample):
-        """Return ``(z, penalty per sample or None)``; ``sample`` draws z for RAED-KL."""
-        out = self.encoder(inputs)
-        if self.method == 'raed-kl':
-            mean, log_variance = out.float().chunk(2, dim=1)
-            z = mean
-            if sample:
-                noise = torch.randn(mean.shape, generator=self._noise, device=self.device)
-                z = mean + (0.5 * log_variance).exp() * noise
-            return z, training.kl_penalty(mean, log_variance)
-        if self.method == 'raed-lin':
-            return out, training.linear_penalty(out)
-        return out, None
+        """
+        Return ``(z, penalty per sample or None)`` for a batch of encoder inputs.
+
+        ``sample`` is True while training (a stochastic latent draws z then).
+        """
+        return self.encoder(inputs), None
 
     def _losses(self, inputs, targets, sample):
         """Return per-sample ``(loss C + w P, error C)``."""
@@ -226,13 +238,19 @@ class Representation:
         return float(total) / len(val_idx)
 
     # --- inference ------------------------------------------------------------------
-    def _run(self, controllers, observations, decode):
+    def _run(self, controllers, observations, output):
         controllers, observations = self._check(controllers, observations,
                                                 not self.uses_controllers)
         with torch_threads(self.config.threads), torch.no_grad():
-            return self._infer(controllers, observations, decode)
+            return self._infer(controllers, observations, output), controllers
 
-    def _infer(self, controllers, observations, decode):
+    def _infer(self, controllers, observations, output):
+        """
+        Return, chunk by chunk, the ``latent`` z, the ``decoded`` D(z) or the raw ``encoder``.
+
+        Eval mode, float32, fixed chunks of ``inference_chunk``, so a sample's
+        output never depends on the other samples passed with it.
+        """
         source = controllers if self.uses_controllers else observations
         self.encoder.eval()
         self.decoder.eval()
@@ -241,24 +259,28 @@ class Representation:
             chunk = source[start:start + self.config.inference_chunk]
             inputs = (torch.as_tensor(chunk, device=self.device) if self.uses_controllers
                       else self._images(chunk))
+            if output == 'encoder':
+                outputs.append(self.encoder(inputs).float().cpu())
+                continue
             z, _ = self._latent(inputs, sample=False)
-            outputs.append((self.decoder(z)[:, 0] if decode else z).float().cpu())
+            outputs.append((self.decoder(z)[:, 0] if output == 'decoded' else z).float().cpu())
         if not outputs:
-            shape = (0,) + (paper.OBSERVATION_SHAPE if decode else (architectures.LATENT_DIM,))
+            width = architectures.LATENT_DIM * (2 if output == 'encoder' else 1)
+            shape = (0,) + (paper.OBSERVATION_SHAPE if output == 'decoded' else (width,))
             return np.zeros(shape, np.float32)
         return torch.cat(outputs).numpy()
 
     def encode(self, controllers, observations):
         """
-        Return the BDs, (N, 2) float32: E(x) for the AE, E(a) for RAED (KL: the mean).
+        Return the BDs, (N, 2) float32: E(x) for the AE, E(a) for RAED.
 
         Deterministic: eval mode, float32, fixed chunks of ``inference_chunk``.
         """
-        return self._run(controllers, observations, decode=False)
+        return self._run(controllers, observations, 'latent')[0]
 
     def predict(self, controllers, observations):
         """Return D(E(.)), (N, 40, 40) float32 in [0, 1]: reconstructions or predictions."""
-        return self._run(controllers, observations, decode=True)
+        return self._run(controllers, observations, 'decoded')[0]
 
     # --- persistence ----------------------------------------------------------------
     def state_dict(self):
@@ -298,6 +320,8 @@ class Representation:
             raise ValueError(f'state: weights do not fit the {self.method} network: '
                              f'{error}') from error
         self.fits = int(state['fits'])
+        # The seed keys RAED-KLPENALTY's BD draws: the restored learner draws as the saved one.
+        self.seed = int(state['seed'])
         self._rng.bit_generator.state = state['rng']
         try:
             self._noise.set_state(state['noise_rng'])
@@ -315,10 +339,19 @@ class Representation:
 
     @classmethod
     def load(cls, path, device=None):
-        """Read a file written by :meth:`save`; ``device`` overrides the saved setting."""
+        """
+        Read a file written by :meth:`save`; ``device`` overrides the saved setting.
+
+        Returns an instance of the saved method's class (called on this base
+        class, any method; on a subclass, that method only).
+        """
         state = torch.load(path, map_location='cpu', weights_only=True)
         if not isinstance(state, dict) or state.get('format') != FORMAT:
             raise ValueError(f'{path}: not a raed_ros representation file')
+        learner = LEARNERS.get(state.get('method'))
+        if learner is None or not issubclass(learner, cls):
+            raise ValueError(f'{path}: holds a {state.get("method")!r} representation, '
+                             f'not a {cls.__name__}')
         values = dict(state['config'])
         known = {field.name for field in dataclasses.fields(TrainingConfig)}
         if set(values) - known:
@@ -326,15 +359,113 @@ class Representation:
                              '(written by another version of raed_ros)')
         if device is not None:
             values['device'] = device
-        rep = cls(state['method'], state['scenario'], TrainingConfig(**values), state['seed'],
-                  architectures.from_dict(state['architecture']))
+        rep = learner(state['scenario'], TrainingConfig(**values), state['seed'],
+                      architectures.from_dict(state['architecture']))
         rep.load_state_dict(state)
         return rep
 
 
+class AutoEncoder(NetworkRepresentation):
+    """AE: the encoder reads the observation (Eq. 1); Table 2 / 3's AE rows."""
+
+    method = 'ae'
+    uses_controllers = False
+
+    def _networks(self, architecture):
+        return architectures.image_networks(architecture)
+
+
+class RAED(NetworkRepresentation):
+    """RAED: the encoder reads the controller, the decoder predicts the image (Eq. 2)."""
+
+    method = 'raed'
+
+    def _networks(self, architecture):
+        return architectures.controller_networks(architecture)
+
+
+class RAEDLinPenalty(RAED):
+    """RAED-LINPENALTY: RAED with P = ||z||^2 added to the loss (Sec. 3)."""
+
+    method = 'raed-lin'
+
+    def _latent(self, inputs, sample):
+        z = self.encoder(inputs)
+        return z, training.linear_penalty(z)
+
+
+class RAEDKLPenalty(RAED):
+    """
+    RAED-KLPENALTY: a Gaussian latent N(mean, variance) and P = KL to N(0, I) (Sec. 3).
+
+    The BD is a sample of that Gaussian, as the paper has it (Sec. 3, 4.4: the
+    method's collapse comes from "a greater dispersion in the learned
+    representations when these are sampled from the Encoder"). The draw is keyed
+    by (seed, the controller's float32 bits, the encoding round = the number of
+    fits so far), so a member's BD is reproducible, independent of batching, and
+    redrawn at every re-encoding after a training. ``training.kl_bd: mean`` makes
+    the BD the mean (for comparison). Predictions decode the mean.
+    """
+
+    method = 'raed-kl'
+
+    def _networks(self, architecture):
+        return architectures.controller_networks(architecture,
+                                                 outputs=2 * architectures.LATENT_DIM)
+
+    def _latent(self, inputs, sample):
+        mean, log_variance = self.encoder(inputs).float().chunk(2, dim=1)
+        z = mean
+        if sample:
+            noise = torch.randn(mean.shape, generator=self._noise, device=self.device)
+            z = mean + (0.5 * log_variance).exp() * noise
+        return z, training.kl_penalty(mean, log_variance)
+
+    def encode_distribution(self, controllers, observations=None):
+        """Return ``(mean, standard deviation)`` of each controller's latent, (N, 2) each."""
+        out, _ = self._run(controllers, observations, 'encoder')
+        mean, log_variance = np.split(out, 2, axis=1)
+        return mean, np.exp(np.float32(0.5) * log_variance)
+
+    def encode(self, controllers, observations):
+        """
+        Return the BDs, (N, 2) float32: a draw from N(mean, variance) of each controller.
+
+        With ``training.kl_bd: mean``, the mean (deterministic, as the other methods).
+        """
+        if self.config.kl_bd == 'mean':
+            return super().encode(controllers, observations)
+        out, controllers = self._run(controllers, observations, 'encoder')
+        mean, log_variance = np.split(out, 2, axis=1)
+        noise = kl_bd_noise(self.seed, self.fits, controllers)
+        return (mean + np.exp(np.float32(0.5) * log_variance) * noise).astype(np.float32)
+
+
+# The run config's method names (paper.METHODS) -> the classes; files name their method.
+LEARNERS = {cls.method: cls for cls in (AutoEncoder, RAED, RAEDKLPenalty, RAEDLinPenalty)}
+
+
+def kl_bd_noise(seed, encoding_round, controllers):
+    """
+    Return standard normal noise, (N, 2) float32, one draw per controller.
+
+    Row i is a pure function of (``seed``, ``encoding_round``, the float32 bits of
+    ``controllers[i]``): the same member gets the same draw within a round, whatever
+    else is encoded with it, and a new one in the next round.
+    """
+    words = np.ascontiguousarray(controllers, dtype=np.float32).view(np.uint32)
+    noise = np.empty((len(words), architectures.LATENT_DIM), np.float32)
+    for row, key in enumerate(words.tolist()):
+        rng = np.random.default_rng([int(seed), KL_BD_STREAM, int(encoding_round), *key])
+        noise[row] = rng.standard_normal(architectures.LATENT_DIM)
+    return noise
+
+
 def make_representation(method, scenario='air_hockey', config=None, seed=0, architecture=None):
-    """Return an untrained :class:`Representation` of ``method`` for ``scenario``."""
-    return Representation(method, scenario, config=config, seed=seed, architecture=architecture)
+    """Return an untrained learner of ``method`` (a key of :data:`LEARNERS`) for ``scenario``."""
+    if method not in LEARNERS:
+        raise ValueError(f'method: unknown {method!r}; expected one of {paper.METHODS}')
+    return LEARNERS[method](scenario, config=config, seed=seed, architecture=architecture)
 
 
 def _as_array(name, value, ndim):

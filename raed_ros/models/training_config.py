@@ -25,6 +25,7 @@ DEFAULT_VALIDATION_FRACTION = round(1.0 - paper.VALIDATION_SET_SIZE, 6)
 
 DEVICES = ('auto', 'cpu', 'cuda')
 FAST_DTYPES = ('auto', 'bfloat16', 'float32')
+KL_BDS = ('sample', 'mean')
 
 
 @dataclasses.dataclass
@@ -66,6 +67,10 @@ class TrainingConfig:
     # loaded machine one thread can be many times faster than two for small batches
     # (OpenMP threads wait on each other). BDs are bitwise reproducible per thread count.
     threads: Optional[int] = None
+    # RAED-KLPENALTY's BD: 'sample' draws it from the encoder's N(mean, variance), as
+    # the paper does (Sec. 3, 4.4); 'mean' takes the mean (for comparison). The draw is
+    # keyed by (seed, controller, encoding round): docs/MODELS.md.
+    kl_bd: str = 'sample'
 
     def __post_init__(self):
         """Validate every field; a bad value raises ValueError naming it."""
@@ -110,6 +115,8 @@ def validate(config):
              'inference_chunk', f'must be an integer >= 1, got {config.inference_chunk!r}')
     _require(config.threads is None or (_is_int(config.threads) and config.threads >= 1),
              'threads', f'must be None or an integer >= 1, got {config.threads!r}')
+    _require(config.kl_bd in KL_BDS,
+             'kl_bd', f'must be one of {KL_BDS}, got {config.kl_bd!r}')
 
 
 def _is_int(value):
