@@ -29,4 +29,3 @@ def test_every_kind_is_applied_and_an_unknown_kind_is_an_error(scenario):
     unknown = dataclasses.replace(drawn, kind='wind')
     with pytest.raises(ValueError, match="distraction.kind.*'wind'"):
         World(scenario, config, unknown)
-

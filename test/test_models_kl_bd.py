@@ -19,7 +19,7 @@ def data(n=60, seed=0):
 
 
 def trained(seed=11, **changes):
-    """A RAED-KL learner after one fit on :func:`data`."""
+    """Return a RAED-KL learner after one fit on :func:`data`."""
     rep = make_representation('raed-kl', 'object_arrangement',
                               dataclasses.replace(QUICK, **changes), seed=seed)
     rep.fit(*data())

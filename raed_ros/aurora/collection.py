@@ -10,7 +10,14 @@ it. The distances are computed with numpy against the whole collection at once
 candidate are measured, which gives the same answer for a fraction of the
 work. Only the competition inside a chunk of candidates is a Python loop, and
 it only does work for the candidates it accepts.
+
+The search takes its container as an object with the :class:`Container`
+methods, so another one (a grid, an archive with a size cap) plugs in through
+``Aurora(..., container=...)`` without a change to the search; :class:`Collection`
+is the paper's.
 """
+
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -128,6 +135,40 @@ def rebuild_mask(bds, threshold, chunk=REBUILD_CHUNK):
         accepted[count:count + len(new)] = new
         count += len(new)
     return kept
+
+
+@runtime_checkable
+class Container(Protocol):
+    """
+    What the search asks of a container of members.
+
+    A member is one row of named arrays (``controllers``, ``observations``,
+    ``bds``, ``episode_ids`` and the ground truth of
+    :func:`raed_ros.aurora.ground_truth.stack`); the search reads fields by
+    name, the metrics and the run files read all of them.
+    """
+
+    def __len__(self):
+        """Return the number of members."""
+
+    def __getitem__(self, name):
+        """Return field ``name`` of every member, in member order."""
+
+    def get(self, name, default=None):
+        """Return field ``name``, or ``default`` when there is no such field yet."""
+
+    def add(self, threshold, members):
+        """Try to add ``members`` (dict of equal-length arrays); return the mask accepted."""
+
+    def rebuild(self, bds, threshold):
+        """Give every member its new BD and keep those still novel; return the mask kept."""
+
+    def arrays(self):
+        """Return a dict of copies of every field (checkpoints, collection.npz)."""
+
+    @classmethod
+    def from_arrays(cls, arrays):
+        """Rebuild a container from :meth:`arrays` output (a resumed search)."""
 
 
 class Collection:

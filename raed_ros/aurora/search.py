@@ -11,6 +11,13 @@ build the same collection.
 Before the first training (iteration 10) the BDs come from the untrained
 network, seeded by the run seed: the paper's Algorithm 1 calls generate_BD on
 the initial controllers before any training, so it does the same.
+
+The search depends on three objects it is given, and on no method name:
+the representation (:class:`raed_ros.models.Representation`: fit, encode,
+state_dict, load_state_dict), the container (:class:`~raed_ros.aurora.collection.Container`)
+and the L control (:class:`~raed_ros.aurora.threshold.ThresholdControl`). Left
+out, they are the paper's: the network of ``method``, the unstructured
+:class:`~raed_ros.aurora.collection.Collection` and the lab's adaptive L.
 """
 
 import dataclasses
@@ -24,7 +31,8 @@ from raed_ros.aurora import ground_truth as gt
 from raed_ros.aurora import threshold as l_control
 from raed_ros.aurora import variation
 from raed_ros.aurora.collection import Collection
-from raed_ros.aurora.config import AuroraConfig
+from raed_ros.models.protocol import missing_methods
+from raed_ros.search_config import AuroraConfig
 
 CONTROLLER_DIMS = {'object_arrangement': paper.CONTROLLER_DIM_OBJECT_ARRANGEMENT,
                    'air_hockey': paper.CONTROLLER_DIM_AIR_HOCKEY}
@@ -76,18 +84,26 @@ class Aurora:
     """One AURORA search: the collection, L, the variation RNG and the representation."""
 
     def __init__(self, scenario, method, seed=0, config=None, training=None,
-                 representation=None):
+                 representation=None, container=None, threshold_control=None):
         """
         Set up an empty search.
 
-        ``representation`` is any object with the models API (fit, encode,
-        state_dict, load_state_dict); by default the paper's network for
-        ``method`` and ``scenario``, seeded with ``seed``.
+        ``representation`` is any :class:`raed_ros.models.Representation` (the
+        search calls fit, encode, state_dict, load_state_dict); by default the
+        paper's network for ``method`` (one of ``paper.METHODS``) and
+        ``scenario``, seeded with ``seed``. With a representation given,
+        ``method`` is only its name in the run's records. ``container`` is an
+        empty :class:`~raed_ros.aurora.collection.Container` (default: a
+        :class:`Collection`), ``threshold_control`` a
+        :class:`~raed_ros.aurora.threshold.ThresholdControl` (default:
+        :class:`~raed_ros.aurora.threshold.AdaptiveThreshold`).
         """
         if scenario not in CONTROLLER_DIMS:
             raise ValueError(f'scenario: unknown {scenario!r}; expected one of {paper.SCENARIOS}')
-        if method not in paper.METHODS:
+        if representation is None and method not in paper.METHODS:
             raise ValueError(f'method: unknown {method!r}; expected one of {paper.METHODS}')
+        if not isinstance(method, str) or not method:
+            raise ValueError(f'method: expected a non-empty name, got {method!r}')
         self.scenario = scenario
         self.method = method
         self.seed = int(seed)
@@ -97,11 +113,19 @@ class Aurora:
             training = training or TrainingConfig()
             representation = make_representation(method, scenario=scenario,
                                                  config=training, seed=self.seed)
+        missing = missing_methods(representation)
+        if missing:
+            raise ValueError(f'representation: {type(representation).__name__} has no '
+                             f'{", ".join(missing)} (see raed_ros.models.Representation)')
         self.training = training
         self.representation = representation
         self.controller_dim = CONTROLLER_DIMS[scenario]
         self.rng = np.random.default_rng(np.random.SeedSequence([self.seed, VARIATION_STREAM]))
-        self.collection = Collection()
+        self.collection = Collection() if container is None else container
+        if len(self.collection):
+            raise ValueError(f'container: must start empty, has {len(self.collection)} members')
+        self.threshold_control = (l_control.AdaptiveThreshold() if threshold_control is None
+                                  else threshold_control)
         self.threshold = None
         self.iteration = 0
         self.last_training = None
@@ -188,8 +212,8 @@ class Aurora:
             members = {name: value[finite] for name, value in members.items()}
             if self.threshold is None and len(members['bds']):
                 # Algorithm 1 line 3: L from the BDs of the initial controllers.
-                self.threshold = l_control.initial_threshold(
-                    members['bds'], self.config.target_size, self.config.l_init_factor)
+                self.threshold = float(self.threshold_control.initial(members['bds'],
+                                                                      self.config))
             if len(members['bds']):
                 added = int(self.collection.add(self.threshold, members).sum())
         trained, training, kept = False, None, None
@@ -199,9 +223,8 @@ class Aurora:
             network_s += time.perf_counter() - tick
             trained, kept = True, len(self.collection)
         if self.threshold is not None:
-            self.threshold = l_control.updated_threshold(
-                self.threshold, len(self.collection), self.config.target_size,
-                self.config.l_alpha)
+            self.threshold = float(self.threshold_control.after_iteration(
+                self.threshold, len(self.collection), self.config))
         self.iteration = batch.iteration
         self._pending = None
         total = time.perf_counter() - start
@@ -216,19 +239,20 @@ class Aurora:
         """
         Train on the collection, re-encode every member and rebuild (Alg. 1, 10-13).
 
-        The rebuild re-adds at L (1 - eps), so a retrained space that is slightly
-        denser does not throw away much of the collection; L is then restored.
-        With ``l_rescale_on_training`` L first follows the BD cloud's new scale.
+        The L control says at which L the members are re-added (the default: at
+        L (1 - eps), so a retrained space that is slightly denser does not throw
+        away much of the collection; L is then restored) and whether L first
+        follows the BD cloud's new scale (``l_rescale_on_training``).
         """
         controllers = self.collection['controllers'].astype(np.float32)
         observations = self.collection['observations']
         report = self.representation.fit(controllers, observations)
         bds = np.asarray(self.representation.encode(controllers, observations), dtype=np.float64)
         bds = np.where(np.isfinite(bds), bds, 0.0)
-        if self.config.l_rescale_on_training:
-            self.threshold = l_control.rescaled_threshold(
-                self.threshold, self.collection['bds'], bds)
-        self.collection.rebuild(bds, self.threshold * (1.0 - self.config.l_rebuild_eps))
+        self.threshold = float(self.threshold_control.after_training(
+            self.threshold, self.collection['bds'], bds, self.config))
+        rebuild_at = self.threshold_control.rebuild_threshold(self.threshold, self.config)
+        self.collection.rebuild(bds, rebuild_at)
         self.last_training = report
         return report
 
@@ -283,8 +307,16 @@ class Aurora:
         }
 
     @classmethod
-    def from_state_dict(cls, state, representation=None):
-        """Rebuild a search from :meth:`state_dict` output; it continues identically."""
+    def from_state_dict(cls, state, representation=None, container=None,
+                        threshold_control=None):
+        """
+        Rebuild a search from :meth:`state_dict` output; it continues identically.
+
+        A search built with its own representation, container or L control needs
+        them again here (fresh ones; their states come from ``state``). The
+        members are restored with ``container.from_arrays`` called on the given
+        (empty) container, so a configured container may keep its settings.
+        """
         if state.get('format') != STATE_FORMAT:
             raise ValueError(f'not an AURORA state (format {state.get("format")!r})')
         training = state['training']
@@ -292,7 +324,8 @@ class Aurora:
             from raed_ros.models import TrainingConfig
             training = TrainingConfig(**training)
         search = cls(state['scenario'], state['method'], state['seed'],
-                     AuroraConfig(**state['config']), training, representation)
+                     AuroraConfig(**state['config']), training, representation, container,
+                     threshold_control)
         search.representation.load_state_dict(state['representation'])
         search.iteration = int(state['iteration'])
         search.threshold = None if state['threshold'] is None else float(state['threshold'])
@@ -304,5 +337,5 @@ class Aurora:
             search._pending = Batch(int(pending['iteration']),
                                     np.asarray(pending['episode_ids'], dtype=np.int64),
                                     np.asarray(pending['controllers'], dtype=np.float64))
-        search.collection = Collection.from_arrays(state['collection'])
+        search.collection = search.collection.from_arrays(state['collection'])
         return search

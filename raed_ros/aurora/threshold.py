@@ -7,7 +7,13 @@ towards the target size" (Sec. 3). We follow the lab's own AURORA code (issue 4)
 L starts at half the side of the cell a target-sized collection would give each
 member inside the BDs' bounding box, and then grows when the collection is too
 big and shrinks when it is too small, by a small multiplicative step.
+
+The search takes its L control as an object (:class:`ThresholdControl`):
+:class:`AdaptiveThreshold` is the rule above (the default),
+:class:`FixedThreshold` a constant L, for comparison.
 """
+
+from typing import Protocol, runtime_checkable
 
 import numpy as np
 
@@ -87,3 +93,90 @@ def updated_threshold(threshold, size, target_size, alpha):
     shrink L tenfold per step and never flip its sign.
     """
     return float(threshold * max(0.1, 1.0 + alpha * (size - target_size)))
+
+
+@runtime_checkable
+class ThresholdControl(Protocol):
+    """
+    How the search sets L: at the start, every iteration and around a training.
+
+    ``Aurora`` calls these four and nothing else, so another control (fixed L,
+    a target-following PID, QDax's normalised latents) plugs in through
+    ``Aurora(..., threshold_control=...)`` without a change to the search. Each
+    gets the search's :class:`~raed_ros.aurora.AuroraConfig`; L itself is the
+    search's state (``Aurora.threshold``), saved in its checkpoints.
+    """
+
+    def initial(self, bds, config):
+        """Return L from the BDs of the initial controllers (Algorithm 1, line 3)."""
+
+    def after_iteration(self, threshold, size, config):
+        """Return L after an iteration that left the collection at ``size`` members."""
+
+    def after_training(self, threshold, old_bds, new_bds, config):
+        """Return L for the retrained BD space (the members' BDs before and after)."""
+
+    def rebuild_threshold(self, threshold, config):
+        """Return the L at which the members are re-added after a training."""
+
+
+class AdaptiveThreshold:
+    """
+    The lab's L control (the default): the rules of the functions above.
+
+    Initial L from the principal box, ``l *= 1 + alpha (N - N_target)`` every
+    iteration, rescaled with the BD cloud after training when
+    ``l_rescale_on_training`` is set, and the rebuild at ``l (1 - eps)``.
+    """
+
+    def initial(self, bds, config):
+        """Return ``l_init_factor * (V / N_target) ** (1 / d)``."""
+        return initial_threshold(bds, config.target_size, config.l_init_factor)
+
+    def after_iteration(self, threshold, size, config):
+        """Return the multiplicative size control's step."""
+        return updated_threshold(threshold, size, config.target_size, config.l_alpha)
+
+    def after_training(self, threshold, old_bds, new_bds, config):
+        """Follow the BD cloud's new scale when ``l_rescale_on_training`` is set."""
+        if config.l_rescale_on_training:
+            return rescaled_threshold(threshold, old_bds, new_bds)
+        return threshold
+
+    def rebuild_threshold(self, threshold, config):
+        """Return ``l (1 - l_rebuild_eps)``."""
+        return threshold * (1.0 - config.l_rebuild_eps)
+
+
+class FixedThreshold:
+    """
+    A constant L (no size control): the collection grows as novelty allows.
+
+    ``rebuild_eps`` is the share by which the rebuild after a training
+    re-adds more loosely (0: at L itself).
+    """
+
+    def __init__(self, value, rebuild_eps=0.0):
+        """Keep L at ``value`` (> 0) for the whole search."""
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+            raise ValueError(f'threshold: must be a number > 0, got {value!r}')
+        if not 0.0 <= rebuild_eps < 1.0:
+            raise ValueError(f'rebuild_eps: must be in [0, 1), got {rebuild_eps!r}')
+        self.value = float(value)
+        self.rebuild_eps = float(rebuild_eps)
+
+    def initial(self, bds, config):
+        """Return the fixed L."""
+        return self.value
+
+    def after_iteration(self, threshold, size, config):
+        """Return the fixed L."""
+        return self.value
+
+    def after_training(self, threshold, old_bds, new_bds, config):
+        """Return the fixed L."""
+        return self.value
+
+    def rebuild_threshold(self, threshold, config):
+        """Return ``L (1 - rebuild_eps)``."""
+        return self.value * (1.0 - self.rebuild_eps)
