@@ -29,6 +29,16 @@ LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 RELIABILITY = {'reliable': EPISODE, 'best_effort': SENSOR}
+# The profiles by the names raed_ros.nodes.topics.CONTRACT and the README use.
+PROFILES = {'EPISODE': EPISODE, 'SENSOR': SENSOR, 'LATCHED': LATCHED}
+
+
+def profile(name):
+    """Return the profile called ``name`` in the topic contract (``EPISODE`` ...)."""
+    try:
+        return PROFILES[name]
+    except KeyError:
+        raise ValueError(f'QoS profile: expected one of {sorted(PROFILES)}, got {name!r}') from None
 
 
 def observation_qos(reliability):
