@@ -37,7 +37,7 @@ def test_readme_topic_table_is_the_contract():
     assert [plain(row[0]) for row in rows] == [t.name for t in topics.CONTRACT]
     for name, kind, ends, profile, message in rows:
         topic = topics.topic(plain(name))
-        assert plain(kind) == topic.type, name
+        assert plain(kind) == topic.message_type, name
         source, _, sinks = ends.partition('->')
         assert [s.strip() for s in source.split(',')] == list(topic.publishers), name
         assert [s.strip() for s in sinks.split(',')] == list(topic.subscribers), name
@@ -89,7 +89,7 @@ def test_the_nodes_use_the_contracts_types_qos_and_ends():
     seen = set()
     for role, kind, message, name, profile in endpoints():
         topic = topics.topic(name)
-        assert topic.type.endswith('/' + message), (role, name, message)
+        assert topic.message_type.endswith('/' + message), (role, name, message)
         ends = topic.publishers if kind == 'publisher' else topic.subscribers
         assert role in ends, (role, kind, name)
         if profile is not None:

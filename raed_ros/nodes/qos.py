@@ -38,7 +38,8 @@ def profile(name):
     try:
         return PROFILES[name]
     except KeyError:
-        raise ValueError(f'QoS profile: expected one of {sorted(PROFILES)}, got {name!r}') from None
+        raise ValueError(f'QoS profile: expected one of {sorted(PROFILES)}, '
+                         f'got {name!r}') from None
 
 
 def observation_qos(reliability):

@@ -40,7 +40,7 @@ class Topic:
     """One row of the contract: a topic and everything both ends must agree on."""
 
     name: str
-    type: str               # the ROS message type, package/Name
+    message_type: str       # the ROS message type, package/Name
     publishers: tuple       # roles that publish it
     subscribers: tuple      # roles that take it
     qos: str                # a profile of raed_ros.nodes.qos (EPISODE, SENSOR, LATCHED)
