@@ -13,7 +13,9 @@ import pathlib
 from typing import Optional
 
 from raed_ros import paper
-import torch
+
+# torch is imported by the functions that use it, not here: a run config holds this
+# section, and reading one (the launcher, ``raed cell``) must not pay torch's import.
 
 # Table 4 says "Validation Set Size (% of total dataset): 80%". Holding out 80% would
 # train on a fifth of the collection, the opposite of the usual practice and of a
@@ -23,6 +25,7 @@ DEFAULT_VALIDATION_FRACTION = round(1.0 - paper.VALIDATION_SET_SIZE, 6)
 
 DEVICES = ('auto', 'cpu', 'cuda')
 FAST_DTYPES = ('auto', 'bfloat16', 'float32')
+KL_BDS = ('sample', 'mean')
 
 
 @dataclasses.dataclass
@@ -64,6 +67,10 @@ class TrainingConfig:
     # loaded machine one thread can be many times faster than two for small batches
     # (OpenMP threads wait on each other). BDs are bitwise reproducible per thread count.
     threads: Optional[int] = None
+    # RAED-KLPENALTY's BD: 'sample' draws it from the encoder's N(mean, variance), as
+    # the paper does (Sec. 3, 4.4); 'mean' takes the mean (for comparison). The draw is
+    # keyed by (seed, controller, encoding round): docs/MODELS.md.
+    kl_bd: str = 'sample'
 
     def __post_init__(self):
         """Validate every field; a bad value raises ValueError naming it."""
@@ -108,6 +115,8 @@ def validate(config):
              'inference_chunk', f'must be an integer >= 1, got {config.inference_chunk!r}')
     _require(config.threads is None or (_is_int(config.threads) and config.threads >= 1),
              'threads', f'must be None or an integer >= 1, got {config.threads!r}')
+    _require(config.kl_bd in KL_BDS,
+             'kl_bd', f'must be one of {KL_BDS}, got {config.kl_bd!r}')
 
 
 def _is_int(value):
@@ -124,6 +133,7 @@ def torch_threads(count):
     if count is None:
         yield
         return
+    import torch
     previous = torch.get_num_threads()
     torch.set_num_threads(count)
     try:
@@ -134,6 +144,7 @@ def torch_threads(count):
 
 def resolve_device(config):
     """Return the torch device of ``config``: 'auto' asks torch whether CUDA is there."""
+    import torch
     if config.device == 'auto':
         return torch.device('cuda' if torch.cuda.is_available() else 'cpu')
     device = torch.device(config.device)
@@ -161,6 +172,7 @@ def cpu_has_native_bfloat16():
 
 def autocast_dtype(config, device):
     """Return the autocast dtype of the fast path on ``device``, or None for float32."""
+    import torch
     if not config.fast_path or config.fast_dtype == 'float32':
         return None
     if config.fast_dtype == 'bfloat16':
