@@ -132,15 +132,15 @@ def test_truncated_or_foreign_bytes_raise_value_error(episodes, monkeypatch):
         for cut in (6, 14, len(raw) // 2, len(raw) - 1):
             with pytest.raises(ValueError):
                 decode(raw[:cut])
-    # Another encapsulation (big-endian CDR, XCDR2) is left to rclpy.
+    # Another encapsulation (XCDR2) is left to rclpy.
     calls = []
 
     def deserialize(data, msg_type):
         calls.append(msg_type)
         raise RuntimeError('not CDR')
     monkeypatch.setattr('rclpy.serialization.deserialize_message', deserialize)
-    with pytest.raises(ValueError, match='undecodable'):
-        convert.image_to_observation(b'\x00\x00\x00\x00' + bytes(40))
+    with pytest.raises(wire.DecodeError, match='not CDR'):
+        convert.image_to_observation(b'\x00\x07\x00\x00' + bytes(40))
     assert calls == [Image]
 
 
@@ -188,4 +188,4 @@ def test_images_of_a_known_layout_read_like_the_first(episodes):
             assert bytes(read.data) == bytes(typed.data)
             with pytest.raises(ValueError):
                 wire.read_image(raw[:-1])     # a known layout, but pixels missing
-    assert len(wire._IMAGE_BLOCKS) <= wire._KNOWN_BLOCKS_MAX
+    assert len(wire._IMAGE_LAYOUTS) <= wire._KNOWN_LAYOUTS_MAX

@@ -6,7 +6,9 @@ Every episode message carries its episode id in ``header.stamp`` (see
 matched exactly, whatever order they arrive in; distraction verdicts travel a
 batch per message, each with its episode id (:func:`distractions_to_message`).
 Decoders raise
-``ValueError`` with the reason; nodes log it and drop the message.
+:class:`DecodeError` (a ``ValueError``) with the reason, whatever went wrong
+inside them, so the nodes log it and drop the message; a distraction value
+longer than any this module writes is refused unread.
 README.md ("Interfaces") describes the same contract for client writers.
 
 Each encoder has a ``*_bytes`` twin returning the serialized message (the
@@ -41,6 +43,16 @@ DISTRACTION_BATCH_STATUS = 'distractions'
 DISTRACTION_STATUS = 'distraction'
 EPISODE_KEY = 'episode'
 NO_DISTRACTION = 'none'
+DecodeError = wire.DecodeError
+# A distraction's JSON (Distraction.to_dict: a kind, an index and six floats
+# of at most 24 characters each) is under 250 characters; anything longer is
+# refused without parsing it. Numbers in it are refused beyond these sizes:
+# the largest legitimate ones are forces of 70 (Table 5) and the table's 5.
+MAX_DISTRACTION_TEXT = 512
+MAX_DISTRACTION_NUMBER = 1e6
+MAX_NUMBER_TEXT = 32
+MAX_EPISODE_TEXT = 24   # an episode id in decimal: 19 digits at most
+_DISTRACTION_FIELDS = ('kind', 'object_index', 'force', 'position', 'velocity')
 
 
 # --- episode id <-> header.stamp ------------------------------------------------
@@ -51,6 +63,7 @@ def episode_stamp(episode_id):
     return Time(sec=sec, nanosec=nanosec)
 
 
+@wire.decoder
 def stamp_episode(stamp):
     """Return the episode id a stamp encodes (inverse of :func:`episode_stamp`)."""
     if stamp.sec < 0 or stamp.nanosec >= NANOSECONDS:
@@ -66,6 +79,7 @@ def _wire_stamp(episode_id):
     return divmod(episode_id, NANOSECONDS)
 
 
+@wire.decoder
 def message_episode(msg, msg_type=JointState):
     """Return the episode id in the stamp of a message (typed or serialized ``msg_type``)."""
     if isinstance(msg, (bytes, bytearray, memoryview)):
@@ -152,6 +166,7 @@ def controller_to_joint_state_bytes(controller, episode_id):
                             controller_to_angles(controller).astype('<f8').tobytes())
 
 
+@wire.decoder
 def joint_state_to_controller(msg, controller_dim):
     """Decode a JointState command (typed or serialized); return ``(episode_id, controller)``."""
     expected = _JOINT_NAMES.get(controller_dim) or joint_names(controller_dim)
@@ -222,6 +237,7 @@ def observation_to_image_bytes(observation, episode_id, frame_id, encoding='32FC
                       width * _BYTES_PER_PIXEL[encoding], pixels)
 
 
+@wire.decoder
 def image_to_observation(msg):
     """Decode an observation Image (typed or serialized); return ``(episode_id, (40, 40))``."""
     if isinstance(msg, (bytes, bytearray, memoryview)):
@@ -329,6 +345,7 @@ def _typed_array(stamp, status, frame_id):
     return msg
 
 
+@wire.decoder
 def message_to_distractions(msg, distraction_cls):
     """
     Decode verdicts (typed or serialized); return ``[(episode_id, Distraction or None)]``.
@@ -365,11 +382,10 @@ def _batch_verdicts(status, distraction_cls, index):
             verdicts.append((episode_id, None))
             continue
         try:
-            fields = json.loads(pair.value)
-            distraction = distraction_cls.from_dict(fields)
-        except (json.JSONDecodeError, TypeError, KeyError, ValueError) as error:
-            raise ValueError(f'status {index}, episode {episode_id}: distraction '
-                             f'unreadable: {error}') from error
+            distraction = _distraction(_json(pair.value), distraction_cls)
+        except Exception as error:   # any: see wire.decoder
+            raise DecodeError(f'status {index}, episode {episode_id}: distraction '
+                              f'unreadable: {wire.reason(error)}') from error
         verdicts.append((episode_id, distraction))
     return verdicts
 
@@ -386,12 +402,14 @@ def _single_verdict(msg, status, distraction_cls, index):
     if status.message == NO_DISTRACTION:
         return episode_id, None
     try:
-        return episode_id, distraction_cls.from_dict(
-            {k: json.loads(v) for k, v in fields.items()})
-    except (json.JSONDecodeError, TypeError, KeyError, ValueError) as error:
-        raise ValueError(f'status {index}: distraction fields unreadable: {error}') from error
+        return episode_id, _distraction({k: _json(v) for k, v in fields.items()},
+                                        distraction_cls)
+    except Exception as error:   # any: see wire.decoder
+        raise DecodeError(f'status {index}: distraction fields unreadable: '
+                          f'{wire.reason(error)}') from error
 
 
+@wire.decoder
 def message_to_distraction(msg, distraction_cls):
     """Decode a message of exactly one verdict; return ``(episode_id, Distraction or None)``."""
     verdicts = message_to_distractions(msg, distraction_cls)
@@ -400,7 +418,61 @@ def message_to_distraction(msg, distraction_cls):
     return verdicts[0]
 
 
+def _json(text):
+    """
+    Parse one JSON value of a distraction, refusing what no distraction holds.
+
+    Refused: text longer than MAX_DISTRACTION_TEXT (unread), NaN / Infinity,
+    numbers of more than MAX_NUMBER_TEXT characters or beyond
+    MAX_DISTRACTION_NUMBER (1e400 parses as infinity), and anything the
+    length cap leaves (nesting deeper than the parser's recursion limit
+    cannot fit in it).
+    """
+    if not isinstance(text, str):
+        raise DecodeError(f'expected a string, got {type(text).__name__}')
+    if len(text) > MAX_DISTRACTION_TEXT:
+        raise DecodeError(f'a value of {len(text)} characters, longer than any distraction '
+                          f'({MAX_DISTRACTION_TEXT} at most): refused unread')
+    return json.loads(text, parse_int=_json_number(int), parse_float=_json_number(float),
+                      parse_constant=_json_constant)
+
+
+def _json_number(kind):
+    def parse(text):
+        if len(text) > MAX_NUMBER_TEXT:
+            raise DecodeError(f'a number of {len(text)} digits')
+        value = kind(text)
+        if not abs(value) <= MAX_DISTRACTION_NUMBER:   # also catches inf (1e400)
+            raise DecodeError(f'number {text} beyond {MAX_DISTRACTION_NUMBER:g}')
+        return value
+    return parse
+
+
+def _json_constant(name):
+    raise DecodeError(f'{name} is no distraction value')
+
+
+def _distraction(fields, distraction_cls):
+    """Return ``distraction_cls.from_dict(fields)`` once each field has the type it must."""
+    if not isinstance(fields, dict):
+        raise DecodeError(f'expected a JSON object, got {type(fields).__name__}')
+    if sorted(fields) != sorted(_DISTRACTION_FIELDS):
+        raise DecodeError(f'fields {sorted(fields)}, expected {sorted(_DISTRACTION_FIELDS)}')
+    if not isinstance(fields['kind'], str):
+        raise DecodeError('kind: expected a string')
+    if type(fields['object_index']) is not int:
+        raise DecodeError('object_index: expected an integer')
+    for name in ('force', 'position', 'velocity'):
+        value = fields[name]
+        if not isinstance(value, list) or len(value) != 2 or \
+                not all(type(v) in (int, float) for v in value):
+            raise DecodeError(f'{name}: expected two numbers')
+    return distraction_cls.from_dict(fields)
+
+
 def _episode_value(text, index):
+    if not isinstance(text, str) or len(text) > MAX_EPISODE_TEXT:
+        raise DecodeError(f'status {index}: episode key is no decimal episode id')
     try:
         episode_id = int(text)
     except ValueError:
@@ -562,6 +634,7 @@ def _rows_template(objects, samples, dtype):
     return rows.tobytes()
 
 
+@wire.decoder
 def cloud_to_ground_truth(msg, ground_truth_cls, distraction=None):
     """Decode a cloud of exactly one episode; return ``(episode_id, GroundTruth)``."""
     truths = cloud_to_ground_truths(msg, ground_truth_cls)
@@ -571,6 +644,7 @@ def cloud_to_ground_truth(msg, ground_truth_cls, distraction=None):
     return episode_id, dataclasses.replace(truth, distraction=distraction)
 
 
+@wire.decoder
 def cloud_to_ground_truths(msg, ground_truth_cls):
     """
     Decode ground truth (typed or serialized); return ``[(episode_id, GroundTruth)]``.

@@ -8,8 +8,10 @@ simulator knows what to apply. With probability ``stochasticity`` (the
 environment stochasticity) an episode gets a DI. The commands of a batch
 arrive as a burst: it answers them a few dozen per message (one value per
 episode), since each message costs more than its content.
-It reads only the stamp of each (serialized) command and publishes
-serialized verdicts (:mod:`raed_ros.nodes.wire`).
+It answers only commands the simulator would take (decoded as the simulator
+decodes them: names, positions and stamp), so junk commands get no verdict
+that the simulator would have to keep; it keeps nothing but the verdicts
+not yet published. Messages travel serialized (:mod:`raed_ros.nodes.wire`).
 """
 
 import sys
@@ -35,8 +37,9 @@ class DistractionNode(Node):
         self.run = runtime.declare_run_parameters(self, sections=())
         self.params = runtime.declare_node_parameters(self, NODE_PARAMETERS)
         runtime.warn_undeclared(self)
-        from raed_ros.cell import draw_distraction
+        from raed_ros.cell import draw_distraction, scenario_spec
         self._draw = draw_distraction
+        self.controller_dim = scenario_spec(self.run.scenario).controller_dim
         self.verdicts = self.create_publisher(DiagnosticArray, topics.DISTRACTIONS, qos.EPISODE)
         self.commands = self.create_subscription(JointState, topics.CONTROLLER_TARGETS,
                                                  self.on_command, qos.EPISODE, raw=True)
@@ -47,7 +50,7 @@ class DistractionNode(Node):
     def on_command(self, msg):
         """Draw the distraction verdict of the commanded episode (sent by :meth:`flush`)."""
         try:
-            episode_id = convert.message_episode(msg, JointState)
+            episode_id, _ = convert.joint_state_to_controller(msg, self.controller_dim)
         except ValueError as error:
             self.get_logger().warning(f'dropped controller target: {error}')
             return

@@ -39,6 +39,53 @@ NODE_PARAMETERS = {
 }
 # Episode ids remembered to reject duplicates (a few full batches).
 REMEMBERED_EPISODES = 100_000
+# Verdicts for episodes whose command has not (yet) come are kept this many
+# at most, and this long at most: a verdict normally arrives within
+# milliseconds of its command (both answer the same burst), so these bounds
+# only ever drop verdicts for commands this node refused or never got (junk,
+# a foreign publisher), which would otherwise be kept forever.
+UNCLAIMED_VERDICTS = 2048
+UNCLAIMED_VERDICT_S = 60.0
+
+
+class UnclaimedVerdicts:
+    """
+    Distraction verdicts that arrived before (or without) their command, bounded.
+
+    Bounded by count (the oldest go first) and by age, so junk verdicts
+    cannot grow the node: what was never claimed expires.
+    """
+
+    def __init__(self, max_count=UNCLAIMED_VERDICTS, max_age_s=UNCLAIMED_VERDICT_S,
+                 clock=time.monotonic):
+        """Keep at most ``max_count`` verdicts, none older than ``max_age_s``."""
+        self.max_count, self.max_age_s, self.clock = max_count, max_age_s, clock
+        self._verdicts = collections.OrderedDict()   # episode id -> (arrival, verdict)
+        self.expired = 0
+
+    def put(self, episode_id, verdict):
+        """Keep ``verdict`` for ``episode_id`` (a second one replaces the first)."""
+        self._verdicts.pop(episode_id, None)
+        self._verdicts[episode_id] = (self.clock(), verdict)
+        self.expire()
+
+    def claim(self, episode_id):
+        """Return ``(True, verdict)`` and forget it, or ``(False, None)`` if none is kept."""
+        entry = self._verdicts.pop(episode_id, None)
+        return (False, None) if entry is None else (True, entry[1])
+
+    def expire(self):
+        """Drop the verdicts beyond the count bound and those older than the age bound."""
+        oldest = self.clock() - self.max_age_s
+        verdicts = self._verdicts
+        while verdicts and (len(verdicts) > self.max_count
+                            or next(iter(verdicts.values()))[0] < oldest):
+            verdicts.popitem(last=False)
+            self.expired += 1
+
+    def __len__(self):
+        """Return how many verdicts are kept."""
+        return len(self._verdicts)
 
 
 class SimulatorNode(Node):
@@ -48,6 +95,8 @@ class SimulatorNode(Node):
         """Declare parameters, start the Simulator and settle the distraction source."""
         super().__init__('simulator_node')
         from raed_ros.cell import Distraction, scenario_spec, Simulator
+        from raed_ros.cell.distraction import validate_distraction
+        self._validate_distraction = validate_distraction
         self.run = runtime.declare_run_parameters(self, sections=('cell', 'aurora'))
         self.params = runtime.declare_node_parameters(self, NODE_PARAMETERS)
         runtime.warn_undeclared(self)
@@ -62,7 +111,8 @@ class SimulatorNode(Node):
         workers = self.params['workers'] or None
         self.simulator = Simulator(self.run.scenario, config=self.run.cell, workers=workers)
         self.pending = {}          # episode id -> (controller, arrival time), not yet running
-        self.verdicts = {}         # episode id -> Distraction | None
+        self.verdicts = {}         # pending episode id -> Distraction | None
+        self.unclaimed = UnclaimedVerdicts()   # verdicts without a pending command (yet)
         self.running = []          # (episode ids, Submitted) in submission order
         self.in_flight = set()     # episode ids of the running chunks
         self.done = collections.OrderedDict()
@@ -105,6 +155,9 @@ class SimulatorNode(Node):
             self.get_logger().warning(f'dropped controller target: {error}')
             return
         self.pending[episode_id] = (controller, time.monotonic())
+        known, verdict = self.unclaimed.claim(episode_id)
+        if known:
+            self.verdicts[episode_id] = verdict
 
     def on_clean_command(self, msg):
         """Queue a target to run distraction-free (the metrics' re-evaluation)."""
@@ -119,12 +172,19 @@ class SimulatorNode(Node):
         """Remember the distraction verdicts of a message's episodes."""
         try:
             verdicts = convert.message_to_distractions(msg, self._distraction_cls)
+            for episode_id, distraction in verdicts:
+                # What the Simulator would refuse (a puck in the arrangement)
+                # must not reach it: it would end the node there.
+                self._validate_distraction(self.run.scenario, distraction,
+                                           field=f'episode {episode_id}')
         except ValueError as error:
             self.get_logger().warning(f'dropped distraction: {error}')
             return
         for episode_id, distraction in verdicts:
-            if episode_id not in self.done and episode_id not in self.in_flight:
+            if episode_id in self.pending:
                 self.verdicts[episode_id] = distraction
+            elif episode_id not in self.done and episode_id not in self.in_flight:
+                self.unclaimed.put(episode_id, distraction)
         # Start what these verdicts made ready now rather than after the
         # rest of the queues (the commands of the batch) are taken.
         self.submit_ready()
@@ -132,6 +192,7 @@ class SimulatorNode(Node):
     def ready_episodes(self):
         """Return the pending episode ids whose verdict is known or not needed, in order."""
         now = time.monotonic()
+        self.unclaimed.expire()
         with_distractions = self.distraction_sub.get_publisher_count() > 0
         if not with_distractions and not self.free_logged:
             self.get_logger().info('no distraction node: running distraction-free')

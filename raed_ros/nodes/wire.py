@@ -2,180 +2,291 @@
 The serialized (CDR) form of the episode topics' standard messages.
 
 rclpy turns every message it publishes or takes into a Python object field by
-field: 30-100 us a message here, most of what a 256-episode batch costs on the
-graph (about five messages per episode). The nodes therefore publish bytes
+field, which is most of what a 256-episode batch costs on the graph (about
+five messages per episode). The nodes therefore publish bytes
 (``Publisher.publish(bytes)``) and take raw bytes (``raw=True``
-subscriptions), writing and reading the few types of the episode topics
-here: ``sensor_msgs/JointState``, ``sensor_msgs/Image``,
-``sensor_msgs/PointCloud2`` and ``diagnostic_msgs/DiagnosticArray``.
+subscriptions), written and read here: ``sensor_msgs/JointState``,
+``sensor_msgs/Image``, ``sensor_msgs/PointCloud2`` and
+``diagnostic_msgs/DiagnosticArray``.
 
-The bytes are the standard ROS 2 serialization of these types (plain CDR,
-little-endian, as rmw_fastrtps_cpp writes it): every other client, typed
-rclpy, RViz or ``ros2 topic echo``, sees ordinary messages, and the tests
-check both directions against ``rclpy.serialization``. Reading returns light
-objects with the messages' field names, which :mod:`raed_ros.nodes.convert`
-decodes like typed messages. Bytes in another encapsulation (big-endian,
-XCDR2) are handed to ``rclpy.serialization.deserialize_message``; bytes that
-do not parse raise ``ValueError``.
+One serializer does the CDR: rosbags' (``rosbags.typesys``, the recorder's
+library too), whose generated code holds the only alignment rules. At import
+its definitions of these types are compared, field by field, with the
+installed ``rosidl`` ones (what rclpy and the rmw use): a definition change
+fails loudly here (:func:`check_definitions`). Two message kinds also have a
+fast path, because ``raed bench graph`` pays for them once per episode (see
+docs/DESIGN.md, "The codec"): controller commands (JointState) and
+observations (Image). Their fast path is no second codec: it splices the
+per-message values (stamp, positions / pixels) into bytes the serializer
+wrote for the same layout (:class:`_Template`), and reads a message back at
+fixed offsets only when every other byte equals such serializer-written bytes.
+
+Readers accept any bytes after the message (rmw_fastrtps pads, and rclpy's
+``serialize_message`` returns up to 8 bytes of junk after the end) and
+other encapsulations (big-endian CDR via rosbags, anything else via
+``rclpy.serialization``). Everything that goes wrong while reading outside
+bytes, whatever the exception, comes out as :class:`DecodeError` with the
+reason (:func:`decoder`).
 """
 
 import functools
 import struct
 import types
 
+from rosbags.interfaces import Nodetype
+from rosbags.typesys import get_typestore, Stores
+
 # Encapsulation header of plain little-endian CDR (CDR_LE), then two option bytes.
 CDR_LE = b'\x00\x01'
-_HEADER = CDR_LE + b'\x00\x00'
-_ORIGIN = len(_HEADER)     # CDR alignment counts from the end of the header
-_U32 = struct.Struct('<I')
-_U32_PAIR = struct.Struct('<II')
-_STAMP = struct.Struct('<iI')
-_PAD = bytes(8)
+CDR_BE = b'\x00\x00'
+_ENCAPSULATION = 4
+# A reason in a log line is cut to this many characters (a hostile message
+# could otherwise fill a log with one line).
+MAX_REASON = 300
+# DiagnosticArray messages larger than this are refused unread: the
+# distraction topics' largest legitimate message (32 verdicts) is ~10 KB,
+# and parsing costs a Python object per string.
+MAX_DIAGNOSTIC_BYTES = 1 << 20
+
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+IMAGE = 'sensor_msgs/msg/Image'
+POINT_CLOUD = 'sensor_msgs/msg/PointCloud2'
+DIAGNOSTIC_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
+HEADER = 'std_msgs/msg/Header'
+TYPE_NAMES = (JOINT_STATE, IMAGE, POINT_CLOUD, DIAGNOSTIC_ARRAY)
+
+TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+_TYPES = TYPESTORE.types
 
 
-class _Writer:
-    """Append CDR fields to a buffer, aligning each to its size."""
-
-    __slots__ = ('buffer',)
-
-    def __init__(self):
-        self.buffer = bytearray(_HEADER)
-
-    def align(self, size):
-        pad = -(len(self.buffer) - _ORIGIN) % size
-        if pad:
-            self.buffer += _PAD[:pad]
-
-    def u8(self, value):
-        self.buffer.append(value)
-
-    def u32(self, value):
-        self.align(4)
-        self.buffer += _U32.pack(value)
-
-    def string(self, text):
-        self.align(4)
-        self.buffer += _string_bytes(text)
-
-    def block(self, data):
-        """Append bytes written by :func:`_block` (4-byte aligned content)."""
-        self.align(4)
-        self.buffer += data
-
-    def header(self, stamp, frame_id):
-        self.align(4)
-        self.buffer += _STAMP.pack(*stamp)
-        self.buffer += _string_bytes(frame_id)
-
-    def result(self):
-        return bytes(self.buffer)
+class DecodeError(ValueError):
+    """Outside bytes (or a message object) that do not decode; the reason is the text."""
 
 
-@functools.lru_cache(maxsize=256)
-def _string_bytes(text):
-    data = text.encode()
-    return _U32.pack(len(data) + 1) + data + b'\x00'
+def reason(error):
+    """Return one short line saying what ``error`` was."""
+    text = str(error) if isinstance(error, ValueError) else \
+        f'{type(error).__name__}: {error}'
+    text = ' '.join(text.split())
+    return text if len(text) <= MAX_REASON else text[:MAX_REASON - 3] + '...'
 
 
-def _block(write):
+def decoder(function):
     """
-    Return the bytes ``write(writer)`` appends, for a part that only needs 4-byte alignment.
+    Make ``function`` raise only :class:`DecodeError`, whatever goes wrong inside.
 
-    Such a part serializes the same wherever it starts on a 4-byte boundary,
-    so constant parts (joint names, point fields) are written once and reused.
+    A decoder of outside bytes must never end a node: a RecursionError from
+    the JSON parser, an OverflowError from a 400-digit number or a TypeError
+    from a value of the wrong type is as much a bad message as a truncated
+    one, and the node logs it and drops the message.
     """
-    writer = _Writer()
-    write(writer)
-    return bytes(writer.buffer[_ORIGIN:])
-
-
-# Readers work on (data, position) with position an absolute offset into the
-# bytes; alignment counts from _ORIGIN (for 4 and fewer bytes that is the same
-# as from 0, since _ORIGIN is 4). Running past the end raises ValueError.
-
-def _align8(position):
-    return position + (-(position - _ORIGIN) % 8)
-
-
-def _u32(data, position):
-    position += -position % 4
-    return _U32.unpack_from(data, position)[0], position + 4
-
-
-def _string(data, position):
-    position += -position % 4
-    size = _U32.unpack_from(data, position)[0]
-    start = position + 4
-    end = start + size
-    if size == 0:
-        return '', end
-    if end > len(data) or data[end - 1] != 0:
-        raise ValueError('string truncated or not terminated')
-    return bytes(data[start:end - 1]).decode(), end
-
-
-def _header(data, position=_ORIGIN):
-    sec, nanosec = _STAMP.unpack_from(data, position)
-    frame_id, position = _string(data, position + 8)
-    return types.SimpleNamespace(stamp=types.SimpleNamespace(sec=sec, nanosec=nanosec),
-                                 frame_id=frame_id), position
-
-
-def _sequence(data, position, item_size):
-    """Return ``(memoryview of the items' bytes, position after)``."""
-    count, position = _u32(data, position)
-    if count and item_size == 8:
-        position = _align8(position)
-    end = position + count * item_size
-    if end > len(data):
-        raise ValueError('sequence truncated')
-    return memoryview(data)[position:end], end
-
-
-# Constant parts seen before (joint names, point fields, an image's fields between
-# stamp and pixels): their bytes -> parsed value. A stream of one node's messages
-# repeats the same few, so matching the bytes replaces parsing them field by
-# field. Bounded: foreign senders cannot grow it.
-_NAME_BLOCKS, _FIELD_BLOCKS, _IMAGE_BLOCKS = {}, {}, {}
-_KNOWN_BLOCKS_MAX = 16
-
-
-def _known_block(data, position, known, read):
-    """
-    Return ``read(data, position)`` (a hashable value, position after) for a 4-aligned part.
-
-    Such a part reads the same wherever it starts on a 4-byte boundary (only
-    4-byte and smaller fields), so its bytes identify its value.
-    """
-    position += -position % 4
-    for block, (value, size) in known.items():
-        if data.startswith(block, position):
-            return value, position + size
-    value, end = read(data, position)
-    if len(known) < _KNOWN_BLOCKS_MAX:
-        known[bytes(data[position:end])] = (value, end - position)
-    return value, end
-
-
-def _parse(data, msg_type, read):
-    """Read ``data`` with ``read(data)``; other encapsulations go to rclpy."""
-    if not isinstance(data, bytes):
-        if not isinstance(data, (bytearray, memoryview)):
-            raise ValueError(f'expected serialized bytes, got {type(data).__name__}')
-        data = bytes(data)
-    if data[:2] != CDR_LE:
-        from rclpy.serialization import deserialize_message
+    @functools.wraps(function)
+    def decode(*args, **kwargs):
         try:
-            return deserialize_message(bytes(data), msg_type)
-        except Exception as error:   # rclpy raises its own error types here
-            raise ValueError(f'undecodable message: {error}') from error
-    try:
-        return read(data)
-    except (struct.error, IndexError, UnicodeDecodeError) as error:
-        raise ValueError(f'malformed message: {error}') from error
+            return function(*args, **kwargs)
+        except DecodeError:
+            raise
+        except Exception as error:   # any exception: see the docstring
+            raise DecodeError(reason(error)) from error
+    return decode
+
+
+# --- the message definitions ---------------------------------------------------------
+
+# rosbags' names of the primitive types -> rosidl's.
+_ROSIDL_BASE = {'byte': 'octet', 'float64': 'double', 'float32': 'float', 'bool': 'boolean',
+                'char': 'uint8'}
+
+
+def _rosidl_type(desc):
+    """Return rosbags' field description ``desc`` written the way rosidl writes it."""
+    kind, rest = desc
+    if kind == Nodetype.BASE:
+        name, bound = rest
+        name = _ROSIDL_BASE.get(name, name)
+        return f'{name}<={bound}' if bound else name
+    if kind == Nodetype.NAME:
+        package, _, name = rest.split('/')
+        return f'{package}/{name}'
+    item, bound = rest
+    if kind == Nodetype.ARRAY:
+        return f'{_rosidl_type(item)}[{bound}]'
+    return f'sequence<{_rosidl_type(item)}' + (f', {bound}>' if bound else '>')
+
+
+def rosidl_class(typename):
+    """Return the installed (rclpy) message class of ``typename`` (``pkg/msg/Name``)."""
+    import importlib
+    package, _, name = typename.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+def check_definitions(typenames=TYPE_NAMES):
+    """
+    Raise RuntimeError unless rosbags and rosidl define ``typenames`` (and all they hold) alike.
+
+    The serializer's definitions ship with rosbags, the rmw's with the
+    installed message packages; bytes are only right while both agree.
+    """
+    seen, todo = set(), list(typenames)
+    while todo:
+        typename = todo.pop()
+        if typename in seen:
+            continue
+        seen.add(typename)
+        fields = TYPESTORE.fielddefs[typename][1]
+        ours = {name: _rosidl_type(desc) for name, desc in fields}
+        theirs = rosidl_class(typename).get_fields_and_field_types()
+        if ours != theirs:
+            raise RuntimeError(f'{typename}: the installed definition {theirs} is not the one '
+                               f'the codec (rosbags) serializes {ours}')
+        for _, desc in fields:
+            while desc[0] in (Nodetype.ARRAY, Nodetype.SEQUENCE):
+                desc = desc[1][0]
+            if desc[0] == Nodetype.NAME:
+                todo.append(desc[1])
+
+
+check_definitions()
+
+
+# --- the serializer, and reading with it ----------------------------------------------
+
+def serialize(message, typename):
+    """Return ``message`` (a rosbags message object) as little-endian CDR bytes."""
+    return bytes(TYPESTORE.serialize_cdr(message, typename, little_endian=True))
+
+
+def _as_bytes(data):
+    if isinstance(data, bytes):
+        return data
+    if isinstance(data, (bytearray, memoryview)):
+        return bytes(data)
+    raise DecodeError(f'expected serialized bytes, got {type(data).__name__}')
+
+
+def deserialize(data, typename):
+    """
+    Return the rosbags message object in ``data`` (serialized ``typename``).
+
+    Trailing bytes after the message are accepted (padding or junk an rmw
+    writes); running past the end is not. Big-endian CDR reads too; another
+    encapsulation (XCDR2) goes to ``rclpy.serialization`` (a typed message).
+    """
+    data = _as_bytes(data)
+    if len(data) < _ENCAPSULATION:
+        raise DecodeError(f'{len(data)} bytes: shorter than the CDR encapsulation header')
+    kind = data[:2]
+    if kind not in (CDR_LE, CDR_BE):
+        from rclpy.serialization import deserialize_message
+        return deserialize_message(data, rosidl_class(typename))
+    msgdef = TYPESTORE.get_msgdef(typename)
+    read = msgdef.deserialize_cdr_le if kind == CDR_LE else msgdef.deserialize_cdr_be
+    body = memoryview(data)[_ENCAPSULATION:]
+    message, end = read(body, 0, msgdef.cls, TYPESTORE)
+    if end > len(body):
+        raise DecodeError(f'{typename.rpartition("/")[2]} truncated: {end} bytes needed, '
+                          f'{len(body)} there')
+    return message
+
+
+def _stamp(sec, nanosec):
+    return _TYPES['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec)
+
+
+def _header(stamp, frame_id):
+    return _TYPES[HEADER](stamp=_stamp(*stamp), frame_id=frame_id)
+
+
+# --- fast paths: serializer-written bytes with values spliced in ------------------------
+
+_FORMATS = {'int32': 'i', 'uint32': 'I', 'float64': 'd'}
+
+
+def _struct_of(typename):
+    """Return the little-endian struct of a message of fixed-size primitive fields."""
+    codes = [_FORMATS[desc[1][0]] for _, desc in TYPESTORE.fielddefs[typename][1]]
+    return struct.Struct('<' + ''.join(codes))
+
+
+_TIME = _struct_of('builtin_interfaces/msg/Time')
+
+
+class _Template:
+    """
+    The bytes the serializer writes for one layout, and where its variable parts lie.
+
+    ``build(fill)`` returns a message of the layout whose variable parts are
+    all 0x00 bytes (``fill`` False) or all 0xFF bytes (``fill`` True); the
+    bytes where the two serializations differ are the variable parts, the
+    rest is constant. ``sizes`` are the parts' expected sizes in bytes, in
+    order: a layout where a part does not lie where a fixed-size field would
+    raises, so a definition change cannot splice values into wrong places.
+    """
+
+    __slots__ = ('size', 'pieces', 'offsets')
+
+    def __init__(self, typename, build, sizes):
+        import numpy as np
+        low, high = serialize(build(False), typename), serialize(build(True), typename)
+        if len(low) != len(high):
+            raise RuntimeError(f'{typename}: the variable parts change the layout')
+        differs = np.frombuffer(low, np.uint8) != np.frombuffer(high, np.uint8)
+        self.pieces, self.offsets, position = [], [], 0
+        for size in sizes:
+            start = position
+            if size:
+                start += int(np.argmax(differs[position:]))   # the first differing byte
+            if not differs[start:start + size].all():
+                raise RuntimeError(f'{typename}: a variable part is not {size} bytes')
+            self.pieces.append(low[position:start])
+            self.offsets.append(start)
+            position = start + size
+        if differs[position:].any():
+            raise RuntimeError(f'{typename}: more variable bytes than parts')
+        self.pieces.append(low[position:])
+        self.size = len(low)
+
+    def write(self, parts):
+        """Return the message with ``parts`` (bytes, one per variable part) spliced in."""
+        pieces = self.pieces
+        joined = [pieces[0]]
+        for part, piece in zip(parts, pieces[1:]):
+            joined += (part, piece)
+        return b''.join(joined)
+
+    def matches(self, data, sizes):
+        """Return True when ``data`` is this layout in every constant byte (trailing bytes ok)."""
+        if len(data) < self.size:
+            return False
+        position = 0
+        for piece, offset, size in zip(self.pieces, self.offsets, sizes):
+            if not data.startswith(piece, position):
+                return False
+            position = offset + size
+        return data.startswith(self.pieces[-1], position)
+
+
+def _fill(size, high):
+    return (b'\xff' if high else b'\x00') * size
 
 
 # --- sensor_msgs/JointState ---------------------------------------------------------
+# Fast path: a controller command goes out once per episode and is read by two
+# nodes. Splicing is 1-4 us against 6-9 us through the serializer (test/codec_timing.py).
+
+@functools.lru_cache(maxsize=16)
+def _joint_state_template(names):
+    import numpy as np
+    sizes = (_TIME.size, 8 * len(names))
+
+    def build(high):
+        return _TYPES[JOINT_STATE](
+            header=_header(_TIME.unpack(_fill(_TIME.size, high)), ''), name=list(names),
+            position=np.frombuffer(_fill(sizes[1], high), dtype='<f8'),
+            velocity=np.zeros(0), effort=np.zeros(0))
+    return _Template(JOINT_STATE, build, sizes), sizes, struct.Struct(f'<{len(names)}d')
+
 
 def joint_state(stamp, names, positions):
     """
@@ -183,155 +294,96 @@ def joint_state(stamp, names, positions):
 
     ``stamp`` is ``(sec, nanosec)``; frame_id, velocity and effort stay empty.
     """
-    # The positions (if any) start 8-aligned and fill whole 8-byte words, so
-    # the two empty sequences after them need no padding.
-    return b''.join((_HEADER, _STAMP.pack(*stamp), _joint_state_fields(tuple(names)),
-                     positions, _EMPTY_SEQUENCES))
+    template, sizes, _ = _joint_state_template(tuple(names))
+    if len(positions) != sizes[1]:
+        raise ValueError(f'{len(names)} names but {len(positions) // 8} positions')
+    return template.write((_TIME.pack(*stamp), positions))
 
 
-_EMPTY_SEQUENCES = bytes(8)   # velocity and effort: two zero counts
-
-
-@functools.lru_cache(maxsize=16)
-def _joint_state_fields(names):
-    """Return the bytes between a JointState's stamp and its positions."""
-    writer = _Writer()
-    writer.header((0, 0), '')
-    writer.block(_names_block(names))
-    writer.u32(len(names))
-    if names:
-        writer.align(8)   # float64 items; an empty sequence is not aligned
-    return _after_stamp(writer)
-
-
-def _after_stamp(writer):
-    """
-    Return what ``writer`` holds after the header's stamp.
-
-    The stamp (8 bytes) sits at a fixed, aligned place, so the fields after it
-    serialize the same for every stamp and can be written once.
-    """
-    return bytes(writer.buffer[_ORIGIN + _STAMP.size:])
-
-
-@functools.lru_cache(maxsize=16)
-def _names_block(names):
-    def write(writer):
-        writer.u32(len(names))
-        for name in names:
-            writer.string(name)
-    return _block(write)
-
-
-def _read_joint_state(data):
-    header, position = _header(data)
-    names, position = _known_block(data, position, _NAME_BLOCKS, _read_names)
-    names = list(names)
-    sequences = []
-    for _ in range(3):
-        values, position = _sequence(data, position, 8)
-        sequences.append(values.cast('d'))
-    return types.SimpleNamespace(header=header, name=names, position=sequences[0],
-                                 velocity=sequences[1], effort=sequences[2])
-
-
-def _read_names(data, position):
-    count, position = _u32(data, position)
-    names = []
-    for _ in range(count):
-        name, position = _string(data, position)
-        names.append(name)
-    return tuple(names), position
-
-
+@decoder
 def read_joint_state(data):
-    """Return a JointState-like object (``position`` a float memoryview) from bytes."""
-    from sensor_msgs.msg import JointState
-    return _parse(data, JointState, _read_joint_state)
+    """Return a JointState-like object (``position`` a float sequence) from bytes."""
+    return deserialize(data, JOINT_STATE)
 
 
+@decoder
 def joint_state_positions(data, names):
     """
     Return ``(stamp, positions)`` of bytes exactly as :func:`joint_state` writes them, else None.
 
     The commands of a batch all share one layout: empty frame_id, these
     ``names``, as many positions, empty velocity and effort. Bytes that are
-    that layout byte for byte, but for stamp and positions, read as a
-    fixed-offset struct; anything else (None) goes to :func:`read_joint_state`.
+    that layout byte for byte, but for stamp and positions, read at fixed
+    offsets; anything else (None) goes to :func:`read_joint_state`.
     """
-    layout = _joint_state_layout(tuple(names))
-    fields, positions, size = layout
-    if not isinstance(data, bytes) or len(data) != size or not data.startswith(_HEADER) \
-            or not data.startswith(fields, _ORIGIN + _STAMP.size) \
-            or not data.endswith(_EMPTY_SEQUENCES):
+    template, sizes, positions = _joint_state_template(tuple(names))
+    if not isinstance(data, bytes) or not template.matches(data, sizes):
         return None
-    return (_STAMP.unpack_from(data, _ORIGIN),
-            positions.unpack_from(data, _ORIGIN + _STAMP.size + len(fields)))
+    stamp_at, positions_at = template.offsets
+    return _TIME.unpack_from(data, stamp_at), positions.unpack_from(data, positions_at)
 
 
-@functools.lru_cache(maxsize=16)
-def _joint_state_layout(names):
-    fields = _joint_state_fields(names)
-    size = _ORIGIN + _STAMP.size + len(fields) + 8 * len(names) + len(_EMPTY_SEQUENCES)
-    return fields, struct.Struct(f'<{len(names)}d'), size
-
-
+@decoder
 def read_header(data, msg_type):
     """Return only the ``header`` of a serialized message of a type that starts with one."""
-    def read(data):
-        return types.SimpleNamespace(header=_header(data)[0])
-    return _parse(data, msg_type, read)
+    data = _as_bytes(data)
+    typename = f'{msg_type.__module__.partition(".")[0]}/msg/{msg_type.__name__}'
+    if data[:2] not in (CDR_LE, CDR_BE):
+        return deserialize(data, typename)
+    return types.SimpleNamespace(header=deserialize(data, HEADER))
 
 
 # --- sensor_msgs/Image ---------------------------------------------------------------
+# Fast path: an observation goes out once per episode. Splicing is ~1-3 us to
+# write and ~2-4 us to read, against 3-7 us through the serializer (and the
+# pixels stay a view, not a copy).
+
+@functools.lru_cache(maxsize=64)
+def _image_template(frame_id, height, width, encoding, is_bigendian, step, size):
+    import numpy as np
+    sizes = (_TIME.size, size)
+
+    def build(high):
+        return _TYPES[IMAGE](
+            header=_header(_TIME.unpack(_fill(_TIME.size, high)), frame_id), height=height,
+            width=width, encoding=encoding, is_bigendian=is_bigendian, step=step,
+            data=np.frombuffer(_fill(size, high), dtype=np.uint8))
+    return _Template(IMAGE, build, sizes), sizes
+
 
 def image(stamp, frame_id, height, width, encoding, is_bigendian, step, data):
     """Serialize an Image; ``data`` is the pixel bytes."""
-    return b''.join((_HEADER, _STAMP.pack(*stamp), _image_fields(
-        frame_id, height, width, encoding, is_bigendian, step, len(data)), data))
+    template, _ = _image_template(frame_id, height, width, encoding, is_bigendian, step,
+                                  len(data))
+    return template.write((_TIME.pack(*stamp), data))
 
 
-@functools.lru_cache(maxsize=64)
-def _image_fields(frame_id, height, width, encoding, is_bigendian, step, size):
-    """Return the bytes between an Image's stamp and its pixels."""
-    writer = _Writer()
-    writer.header((0, 0), frame_id)
-    writer.u32(height)
-    writer.u32(width)
-    writer.string(encoding)
-    writer.u8(is_bigendian)
-    writer.u32(step)
-    writer.u32(size)   # the pixels' count; bytes need no alignment
-    return _after_stamp(writer)
+# Image layouts seen before, bounded (a foreign sender cannot grow it): a
+# stream of one camera's images repeats one layout.
+_IMAGE_LAYOUTS = {}
+_KNOWN_LAYOUTS_MAX = 16
 
 
-def _read_image(data):
-    sec, nanosec = _STAMP.unpack_from(data, _ORIGIN)
-    # Everything between stamp and pixel count is the same for one camera's stream.
-    (frame_id, height, width, encoding, is_bigendian, step), position = _known_block(
-        data, _ORIGIN + _STAMP.size, _IMAGE_BLOCKS, _read_image_layout)
-    pixels, _ = _sequence(data, position, 1)
-    header = types.SimpleNamespace(stamp=types.SimpleNamespace(sec=sec, nanosec=nanosec),
-                                   frame_id=frame_id)
-    return types.SimpleNamespace(header=header, height=height, width=width,
-                                 encoding=encoding, is_bigendian=is_bigendian, step=step,
-                                 data=pixels)
-
-
-def _read_image_layout(data, position):
-    frame_id, position = _string(data, position)
-    position += -position % 4
-    height, width = _U32_PAIR.unpack_from(data, position)
-    encoding, position = _string(data, position + 8)
-    is_bigendian = data[position]
-    step, position = _u32(data, position + 1)
-    return (frame_id, height, width, encoding, is_bigendian, step), position
-
-
+@decoder
 def read_image(data):
-    """Return an Image-like object (``data`` a memoryview of the pixels) from bytes."""
-    from sensor_msgs.msg import Image
-    return _parse(data, Image, _read_image)
+    """Return an Image-like object (``data`` a view of the pixels) from bytes."""
+    data = _as_bytes(data)
+    for (template, sizes), fields in _IMAGE_LAYOUTS.items():
+        if template.matches(data, sizes):
+            sec, nanosec = _TIME.unpack_from(data, template.offsets[0])
+            start = template.offsets[1]
+            frame_id, height, width, encoding, is_bigendian, step = fields
+            return types.SimpleNamespace(
+                header=types.SimpleNamespace(
+                    stamp=types.SimpleNamespace(sec=sec, nanosec=nanosec), frame_id=frame_id),
+                height=height, width=width, encoding=encoding, is_bigendian=is_bigendian,
+                step=step, data=memoryview(data)[start:start + sizes[1]])
+    msg = deserialize(data, IMAGE)
+    if len(_IMAGE_LAYOUTS) < _KNOWN_LAYOUTS_MAX and data[:2] == CDR_LE:
+        fields = (msg.header.frame_id, msg.height, msg.width, msg.encoding,
+                  msg.is_bigendian, msg.step)
+        _IMAGE_LAYOUTS.setdefault(_image_template(*fields, len(msg.data)), fields)
+    return msg
 
 
 # --- sensor_msgs/PointCloud2 -----------------------------------------------------------
@@ -339,73 +391,19 @@ def read_image(data):
 def point_cloud(stamp, frame_id, height, width, fields, is_bigendian, point_step, row_step,
                 data, is_dense):
     """Serialize a PointCloud2; ``fields`` is ``[(name, offset, datatype, count)]``."""
-    return b''.join((_HEADER, _STAMP.pack(*stamp), _point_cloud_fields(
-        frame_id, height, width, tuple(fields), bool(is_bigendian), point_step, row_step,
-        len(data)), data, b'\x01' if is_dense else b'\x00'))
+    import numpy as np
+    field = _TYPES['sensor_msgs/msg/PointField']
+    return serialize(_TYPES[POINT_CLOUD](
+        header=_header(stamp, frame_id), height=height, width=width,
+        fields=[field(name=n, offset=o, datatype=t, count=c) for n, o, t, c in fields],
+        is_bigendian=bool(is_bigendian), point_step=point_step, row_step=row_step,
+        data=np.frombuffer(data, dtype=np.uint8), is_dense=bool(is_dense)), POINT_CLOUD)
 
 
-@functools.lru_cache(maxsize=64)
-def _point_cloud_fields(frame_id, height, width, fields, is_bigendian, point_step, row_step,
-                        size):
-    """Return the bytes between a PointCloud2's stamp and its data."""
-    writer = _Writer()
-    writer.header((0, 0), frame_id)
-    writer.u32(height)
-    writer.u32(width)
-    writer.block(_fields_block(fields))
-    writer.u8(is_bigendian)
-    writer.u32(point_step)
-    writer.u32(row_step)
-    writer.u32(size)   # the data's count; bytes need no alignment
-    return _after_stamp(writer)
-
-
-@functools.lru_cache(maxsize=16)
-def _fields_block(fields):
-    def write(writer):
-        writer.u32(len(fields))
-        for name, offset, datatype, count in fields:
-            writer.string(name)
-            writer.u32(offset)
-            writer.u8(datatype)
-            writer.u32(count)
-    return _block(write)
-
-
-def _read_point_cloud(data):
-    header, position = _header(data)
-    position += -position % 4
-    height, width = _U32_PAIR.unpack_from(data, position)
-    fields, position = _known_block(data, position + 8, _FIELD_BLOCKS, _read_fields)
-    fields = [types.SimpleNamespace(name=n, offset=o, datatype=t, count=c)
-              for n, o, t, c in fields]
-    is_bigendian = bool(data[position])
-    position += 1
-    position += -position % 4
-    point_step, row_step = _U32_PAIR.unpack_from(data, position)
-    points, position = _sequence(data, position + 8, 1)
-    return types.SimpleNamespace(header=header, height=height, width=width, fields=fields,
-                                 is_bigendian=is_bigendian, point_step=point_step,
-                                 row_step=row_step, data=points, is_dense=bool(data[position]))
-
-
-def _read_fields(data, position):
-    count, position = _u32(data, position)
-    fields = []
-    for _ in range(count):
-        name, position = _string(data, position)
-        position += -position % 4
-        offset = _U32.unpack_from(data, position)[0]
-        datatype = data[position + 4]
-        field_count, position = _u32(data, position + 5)
-        fields.append((name, offset, datatype, field_count))
-    return tuple(fields), position
-
-
+@decoder
 def read_point_cloud(data):
-    """Return a PointCloud2-like object (``data`` a memoryview) from bytes."""
-    from sensor_msgs.msg import PointCloud2
-    return _parse(data, PointCloud2, _read_point_cloud)
+    """Return a PointCloud2-like object (``data`` a uint8 array) from bytes."""
+    return deserialize(data, POINT_CLOUD)
 
 
 # --- diagnostic_msgs/DiagnosticArray ---------------------------------------------------
@@ -416,44 +414,18 @@ def diagnostic_array(stamp, frame_id, statuses):
 
     ``statuses`` is ``[(level, name, message, hardware_id, [(key, value), ...])]``.
     """
-    writer = _Writer()
-    writer.header(stamp, frame_id)
-    writer.u32(len(statuses))
-    for level, name, message, hardware_id, values in statuses:
-        writer.u8(level)
-        writer.string(name)
-        writer.string(message)
-        writer.string(hardware_id)
-        writer.u32(len(values))
-        for key, value in values:
-            writer.string(key)
-            writer.string(value)
-    return writer.result()
+    status, key_value = _TYPES['diagnostic_msgs/msg/DiagnosticStatus'], \
+        _TYPES['diagnostic_msgs/msg/KeyValue']
+    return serialize(_TYPES[DIAGNOSTIC_ARRAY](header=_header(stamp, frame_id), status=[
+        status(level=level, name=name, message=message, hardware_id=hardware_id,
+               values=[key_value(key=k, value=v) for k, v in values])
+        for level, name, message, hardware_id, values in statuses]), DIAGNOSTIC_ARRAY)
 
 
-def _read_diagnostic_array(data):
-    header, position = _header(data)
-    count, position = _u32(data, position)
-    statuses = []
-    for _ in range(count):
-        level = data[position:position + 1]   # DiagnosticStatus.level is a byte
-        if not level:
-            raise ValueError('message truncated')
-        name, position = _string(data, position + 1)
-        message, position = _string(data, position)
-        hardware_id, position = _string(data, position)
-        pairs, position = _u32(data, position)
-        values = []
-        for _ in range(pairs):
-            key, position = _string(data, position)
-            value, position = _string(data, position)
-            values.append(types.SimpleNamespace(key=key, value=value))
-        statuses.append(types.SimpleNamespace(level=level, name=name, message=message,
-                                              hardware_id=hardware_id, values=values))
-    return types.SimpleNamespace(header=header, status=statuses)
-
-
+@decoder
 def read_diagnostic_array(data):
-    """Return a DiagnosticArray-like object from bytes."""
-    from diagnostic_msgs.msg import DiagnosticArray
-    return _parse(data, DiagnosticArray, _read_diagnostic_array)
+    """Return a DiagnosticArray-like object from bytes; larger ones than any of ours unread."""
+    if len(data) > MAX_DIAGNOSTIC_BYTES:
+        raise DecodeError(f'DiagnosticArray of {len(data)} bytes refused unread '
+                          f'(at most {MAX_DIAGNOSTIC_BYTES})')
+    return deserialize(data, DIAGNOSTIC_ARRAY)
