@@ -17,7 +17,7 @@ not yet published. Messages travel serialized (:mod:`raed_ros.nodes.wire`).
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
-from raed_ros.nodes import convert, qos, runtime, topics
+from raed_ros.nodes import convert, droplog, qos, runtime, topics
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 
@@ -44,6 +44,7 @@ class DistractionNode(Node):
         self.commands = self.create_subscription(JointState, topics.CONTROLLER_TARGETS,
                                                  self.on_command, qos.EPISODE, raw=True)
         self.outbox = []           # (episode id, Distraction | None) not yet published
+        self.drops = droplog.DropLog(self.get_logger())
         self.get_logger().info(f'{self.run.scenario}: stochasticity {self.run.stochasticity}, '
                                f'seed {self.run.seed}')
 
@@ -52,7 +53,7 @@ class DistractionNode(Node):
         try:
             episode_id, _ = convert.joint_state_to_controller(msg, self.controller_dim)
         except ValueError as error:
-            self.get_logger().warning(f'dropped controller target: {error}')
+            self.drops.drop('controller target', error)
             return
         self.outbox.append((episode_id, self._draw(
             self.run.scenario, self.run.stochasticity, self.run.seed, episode_id)))
@@ -76,6 +77,7 @@ def main(args=None):
         while not stop:
             runtime.spin_slice(executor, [node.commands], timeout_s=runtime.SERVE_SLICE_S)
             node.flush()
+            node.drops.flush()
     finally:
         runtime.finish(node, executor)
     return 0

@@ -19,7 +19,7 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
-from raed_ros.nodes import convert, qos, runtime, topics
+from raed_ros.nodes import convert, droplog, qos, runtime, topics
 from rclpy.node import Node
 from sensor_msgs.msg import Image, JointState, PointCloud2
 
@@ -118,6 +118,7 @@ class SimulatorNode(Node):
         self.done = collections.OrderedDict()
         self.clean = set()         # ids of clean_targets episodes: only ground truth goes out
         self.free_logged = False
+        self.drops = droplog.DropLog(self.get_logger())
         self.observations = self.create_publisher(Image, topics.OBSERVATION, qos.EPISODE)
         self.truths = self.create_publisher(PointCloud2, topics.GROUND_TRUTH, qos.EPISODE)
         self.applied = self.create_publisher(DiagnosticArray, topics.APPLIED_DISTRACTION,
@@ -152,7 +153,7 @@ class SimulatorNode(Node):
                     or episode_id in self.done:
                 raise ValueError(f'duplicate episode id {episode_id}')
         except ValueError as error:
-            self.get_logger().warning(f'dropped controller target: {error}')
+            self.drops.drop('controller target', error)
             return
         self.pending[episode_id] = (controller, time.monotonic())
         known, verdict = self.unclaimed.claim(episode_id)
@@ -178,7 +179,7 @@ class SimulatorNode(Node):
                 self._validate_distraction(self.run.scenario, distraction,
                                            field=f'episode {episode_id}')
         except ValueError as error:
-            self.get_logger().warning(f'dropped distraction: {error}')
+            self.drops.drop('distraction', error)
             return
         for episode_id, distraction in verdicts:
             if episode_id in self.pending:
@@ -213,6 +214,7 @@ class SimulatorNode(Node):
         """Publish the chunks that finished, then start the episodes that are ready."""
         self.publish_finished()
         self.submit_ready()
+        self.drops.flush()
 
     def submit_ready(self):
         """Start the ready episodes: full chunks, or smaller ones while a worker is idle."""
