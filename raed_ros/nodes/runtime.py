@@ -156,10 +156,36 @@ class NodeRunConfig(run_config._TopLevel):
 
 
 def declare_node_parameters(node, defaults):
-    """Declare node-specific parameters; return their values as a dict."""
+    """
+    Declare node-specific parameters; return their values as a dict.
+
+    Each value must have its default's type, except that an integer is taken
+    for a float (``-p graph_wait_s:=15``, which the ROS parser reads as an
+    integer, is 15.0). Declared dynamically typed, so a wrong type reaches
+    this check and is refused in one line naming the parameter and the type
+    (``ValueError``), not an ``InvalidParameterTypeException`` traceback.
+    """
+    dynamic = ParameterDescriptor(dynamic_typing=True)
+    values = {}
     for name, default in defaults.items():
-        node.declare_parameter(name, default)
-    return {name: node.get_parameter(name).value for name in defaults}
+        node.declare_parameter(name, default, dynamic)
+        values[name] = _parameter_value(name, node.get_parameter(name).value, default)
+    return values
+
+
+def _parameter_value(name, value, default):
+    """Return ``value`` as the type of ``default``; ValueError naming both if it is not one."""
+    kind = type(default)
+    if kind is float and isinstance(value, int) and not isinstance(value, bool):
+        return float(value)
+    if type(value) is kind:
+        return value
+    raise ValueError(f'parameter {name}: expected {_TYPE_NAMES.get(kind, kind.__name__)}, '
+                     f'got {_TYPE_NAMES.get(type(value), type(value).__name__)} {value!r}')
+
+
+_TYPE_NAMES = {float: 'a float', int: 'an integer', bool: 'a boolean (true / false)',
+               str: 'a string'}
 
 
 def warn_undeclared(node):
@@ -169,7 +195,7 @@ def warn_undeclared(node):
     Run-config sections a node does not declare (the simulator has no
     ``training.*``) are expected in a shared params file and not reported.
     """
-    overrides = getattr(node, '_parameter_overrides', {}) or {}
+    overrides = parameter_overrides(node)
     unknown = sorted(name for name in overrides
                      if not node.has_parameter(name) and name != 'use_sim_time'
                      and name.partition('.')[0] not in RUN_SECTIONS)
@@ -193,15 +219,44 @@ def drain(subscriptions, round_size=DRAIN_ROUND):
     while active:
         for subscription in list(active):
             for _ in range(round_size):
-                with subscription.handle:
-                    result = subscription.handle.take_message(subscription.msg_type,
-                                                              subscription.raw)
-                if result is None:
+                message = take_message(subscription)
+                if message is None:
                     active.remove(subscription)
                     break
-                subscription.callback(result[0])
+                subscription.callback(message)
                 taken += 1
     return taken
+
+
+# --- the rclpy internals the nodes use, in one place -----------------------------------
+# Both are private rclpy API (Jazzy, rclpy 7.1): test/test_nodes_params.py
+# fails when an rclpy upgrade changes them.
+
+def take_message(subscription):
+    """
+    Return the next message queued on ``subscription`` (bytes if raw), or None.
+
+    rclpy's executor takes one message per ``spin_once`` and rebuilds its
+    wait set each time (~0.25 ms here); the subscription handle's
+    ``take_message`` takes one directly (~0.05 ms). No public API does that.
+    """
+    with subscription.handle:
+        result = subscription.handle.take_message(subscription.msg_type, subscription.raw)
+    return None if result is None else result[0]   # (message, message info)
+
+
+def parameter_overrides(node):
+    """
+    Return ``{name: Parameter}`` given to ``node`` (params file, ``-p``), declared or not.
+
+    rclpy keeps them in the private ``Node._parameter_overrides`` and has no
+    public accessor for the undeclared ones.
+    """
+    overrides = getattr(node, '_parameter_overrides', None)
+    if not isinstance(overrides, dict):
+        raise RuntimeError('rclpy.node.Node._parameter_overrides is gone or no dict: '
+                           'update raed_ros.nodes.runtime.parameter_overrides')
+    return overrides
 
 
 def spin_slice(executor, subscriptions, timeout_s=SPIN_SLICE_S, settle_s=BURST_SETTLE_S):
