@@ -416,9 +416,10 @@ def diagnostic_array(stamp, frame_id, statuses):
     """
     status, key_value = _TYPES['diagnostic_msgs/msg/DiagnosticStatus'], \
         _TYPES['diagnostic_msgs/msg/KeyValue']
+    # rosbags holds a ``byte`` as a signed int8; the level is an octet (0-255).
     return serialize(_TYPES[DIAGNOSTIC_ARRAY](header=_header(stamp, frame_id), status=[
-        status(level=level, name=name, message=message, hardware_id=hardware_id,
-               values=[key_value(key=k, value=v) for k, v in values])
+        status(level=level - 256 if level > 127 else level, name=name, message=message,
+               hardware_id=hardware_id, values=[key_value(key=k, value=v) for k, v in values])
         for level, name, message, hardware_id, values in statuses]), DIAGNOSTIC_ARRAY)
 
 
@@ -428,4 +429,8 @@ def read_diagnostic_array(data):
     if len(data) > MAX_DIAGNOSTIC_BYTES:
         raise DecodeError(f'DiagnosticArray of {len(data)} bytes refused unread '
                           f'(at most {MAX_DIAGNOSTIC_BYTES})')
-    return deserialize(data, DIAGNOSTIC_ARRAY)
+    msg = deserialize(data, DIAGNOSTIC_ARRAY)
+    for status in msg.status:
+        if isinstance(status.level, int):   # rosbags' signed int8 -> the octet's value
+            status.level &= 0xff
+    return msg
