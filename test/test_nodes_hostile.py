@@ -60,7 +60,7 @@ def test_the_simulator_drops_hostile_distractions_and_goes_on(ros_world):
                      'one drop line per hostile message')
     drops = [line for line in world.lines if 'dropped distraction' in line]
     assert any('refused unread' in line for line in drops)
-    assert any('1e400' in line for line in drops)
+    assert any('object_index: expected -1, 0 or 1, got inf' in line for line in drops)
     assert any('takes' in line and 'puck' in line for line in drops)    # the wrong kind
     # The simulator still runs episodes, with the distraction node's verdicts,
     # also the episode the wrong-kind verdict named.
@@ -95,8 +95,9 @@ def test_without_the_length_cap_the_parser_errors_are_still_refused(monkeypatch)
     monkeypatch.setattr(convert, 'MAX_DISTRACTION_TEXT', 10 ** 6)
     fields = draw_distraction(SCENARIO, 1.0, SEED, 0).to_dict()
     for value, reason in (('[' * 200_000, 'RecursionError'),
-                          (json.dumps(dict(fields, force=[int('9' * 400), 0.0])), 'digits'),
-                          (json.dumps(dict(fields, velocity=[1e300, 0.0])), 'beyond'),
+                          (json.dumps(dict(fields, force=[int('9' * 400), 0.0])), 'force: '),
+                          (json.dumps(dict(fields, velocity=[1e300, 0.0])), 'velocity: '),
+                          (json.dumps(dict(fields, position=[float('nan'), 0.0])), 'position'),
                           (json.dumps(dict(fields, object_index=True)), 'object_index'),
                           (json.dumps(dict(fields, force='ab')), 'force')):
         msg = convert.distractions_to_message([(7, None)], 'table')

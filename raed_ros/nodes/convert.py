@@ -46,11 +46,10 @@ NO_DISTRACTION = 'none'
 DecodeError = wire.DecodeError
 # A distraction's JSON (Distraction.to_dict: a kind, an index and six floats
 # of at most 24 characters each) is under 250 characters; anything longer is
-# refused without parsing it. Numbers in it are refused beyond these sizes:
-# the largest legitimate ones are forces of 70 (Table 5) and the table's 5.
+# refused without parsing it. Numbers in it beyond MAX_DISTRACTION_NUMBER are
+# refused: the largest legitimate ones are forces of 70 (Table 5).
 MAX_DISTRACTION_TEXT = 512
 MAX_DISTRACTION_NUMBER = 1e6
-MAX_NUMBER_TEXT = 32
 MAX_EPISODE_TEXT = 24   # an episode id in decimal: 19 digits at most
 _DISTRACTION_FIELDS = ('kind', 'object_index', 'force', 'position', 'velocity')
 
@@ -420,53 +419,49 @@ def message_to_distraction(msg, distraction_cls):
 
 def _json(text):
     """
-    Parse one JSON value of a distraction, refusing what no distraction holds.
+    Parse one JSON value of a distraction; text longer than any distraction is refused unread.
 
-    Refused: text longer than MAX_DISTRACTION_TEXT (unread), NaN / Infinity,
-    numbers of more than MAX_NUMBER_TEXT characters or beyond
-    MAX_DISTRACTION_NUMBER (1e400 parses as infinity), and anything the
-    length cap leaves (nesting deeper than the parser's recursion limit
-    cannot fit in it).
+    The cap also bounds what the parser can meet: 512 characters hold no
+    nesting deep enough for its recursion limit and no integer past its
+    digit limit. What the text holds is checked by :func:`_distraction`.
     """
-    if not isinstance(text, str):
+    if type(text) is not str:
         raise DecodeError(f'expected a string, got {type(text).__name__}')
     if len(text) > MAX_DISTRACTION_TEXT:
         raise DecodeError(f'a value of {len(text)} characters, longer than any distraction '
                           f'({MAX_DISTRACTION_TEXT} at most): refused unread')
-    return json.loads(text, parse_int=_json_number(int), parse_float=_json_number(float),
-                      parse_constant=_json_constant)
+    return json.loads(text)
 
 
-def _json_number(kind):
-    def parse(text):
-        if len(text) > MAX_NUMBER_TEXT:
-            raise DecodeError(f'a number of {len(text)} digits')
-        value = kind(text)
-        if not abs(value) <= MAX_DISTRACTION_NUMBER:   # also catches inf (1e400)
-            raise DecodeError(f'number {text} beyond {MAX_DISTRACTION_NUMBER:g}')
-        return value
-    return parse
-
-
-def _json_constant(name):
-    raise DecodeError(f'{name} is no distraction value')
+_NUMBERS = (int, float)
+_DISTRACTION_KEYS = frozenset(_DISTRACTION_FIELDS)
 
 
 def _distraction(fields, distraction_cls):
-    """Return ``distraction_cls.from_dict(fields)`` once each field has the type it must."""
-    if not isinstance(fields, dict):
-        raise DecodeError(f'expected a JSON object, got {type(fields).__name__}')
-    if sorted(fields) != sorted(_DISTRACTION_FIELDS):
-        raise DecodeError(f'fields {sorted(fields)}, expected {sorted(_DISTRACTION_FIELDS)}')
-    if not isinstance(fields['kind'], str):
+    """
+    Return ``distraction_cls.from_dict(fields)`` once each field has the type it must.
+
+    from_dict converts what it can (``True`` to 1, ``"1.5"`` to 1.5); a
+    message must hold exactly what ``to_dict`` writes: a string, an integer
+    and three pairs of numbers no larger than MAX_DISTRACTION_NUMBER (which
+    also refuses NaN, infinity and 400-digit integers).
+    """
+    if type(fields) is not dict or fields.keys() != _DISTRACTION_KEYS:
+        got = sorted(fields)[:8] if type(fields) is dict else type(fields).__name__
+        raise DecodeError(f'expected a JSON object with the fields {_DISTRACTION_FIELDS}, '
+                          f'got {got}')
+    if type(fields['kind']) is not str:
         raise DecodeError('kind: expected a string')
-    if type(fields['object_index']) is not int:
-        raise DecodeError('object_index: expected an integer')
+    if type(fields['object_index']) is not int or abs(fields['object_index']) > 1:
+        raise DecodeError(f'object_index: expected -1, 0 or 1, got {fields["object_index"]!r}'
+                          [:200])
     for name in ('force', 'position', 'velocity'):
         value = fields[name]
-        if not isinstance(value, list) or len(value) != 2 or \
-                not all(type(v) in (int, float) for v in value):
-            raise DecodeError(f'{name}: expected two numbers')
+        if type(value) is not list or len(value) != 2 or type(value[0]) not in _NUMBERS \
+                or type(value[1]) not in _NUMBERS or not abs(value[0]) <= MAX_DISTRACTION_NUMBER \
+                or not abs(value[1]) <= MAX_DISTRACTION_NUMBER:
+            raise DecodeError(f'{name}: expected two numbers within '
+                              f'+-{MAX_DISTRACTION_NUMBER:g}, got {value!r}'[:200])
     return distraction_cls.from_dict(fields)
 
 
