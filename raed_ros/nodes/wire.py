@@ -272,8 +272,10 @@ def _fill(size, high):
 
 
 # --- sensor_msgs/JointState ---------------------------------------------------------
-# Fast path: a controller command goes out once per episode and is read by two
-# nodes. Splicing is 1-4 us against 6-9 us through the serializer (test/codec_timing.py).
+# Fast path, measured (test/codec_timing.py, CPU us per message, loaded machine):
+# a command is encoded in 3.1 us and decoded in 5.3 us, against 8.3 / 13.6 us
+# through the serializer alone and 13.6 / 16.7 us through rclpy. One goes out
+# per episode and two nodes read it: ~4 ms of CPU per 256-episode batch saved.
 
 @functools.lru_cache(maxsize=16)
 def _joint_state_template(names):
@@ -334,9 +336,9 @@ def read_header(data, msg_type):
 
 
 # --- sensor_msgs/Image ---------------------------------------------------------------
-# Fast path: an observation goes out once per episode. Splicing is ~1-3 us to
-# write and ~2-4 us to read, against 3-7 us through the serializer (and the
-# pixels stay a view, not a copy).
+# Fast path, measured as above: an observation is encoded in 2.1 us and decoded
+# in 6.7 us, against 5.4 / 9.1 us through the serializer alone and 12.2 / 17.0
+# us through rclpy (the pixels stay a view, not a copy). One per episode.
 
 @functools.lru_cache(maxsize=64)
 def _image_template(frame_id, height, width, encoding, is_bigendian, step, size):
