@@ -273,9 +273,9 @@ def _fill(size, high):
 
 # --- sensor_msgs/JointState ---------------------------------------------------------
 # Fast path, measured (test/codec_timing.py, CPU us per message, loaded machine):
-# a command is encoded in 3.1 us and decoded in 5.3 us, against 8.3 / 13.6 us
-# through the serializer alone and 13.6 / 16.7 us through rclpy. One goes out
-# per episode and two nodes read it: ~4 ms of CPU per 256-episode batch saved.
+# a command is encoded in 3.1 us and decoded in 5.1 us, against 8.4 / 13.6 us
+# through the serializer alone and 12.7 / 16.9 us through rclpy. One goes out
+# per episode and two nodes read it (docs/DESIGN.md, "The codec").
 
 @functools.lru_cache(maxsize=16)
 def _joint_state_template(names):
@@ -336,8 +336,8 @@ def read_header(data, msg_type):
 
 
 # --- sensor_msgs/Image ---------------------------------------------------------------
-# Fast path, measured as above: an observation is encoded in 2.1 us and decoded
-# in 6.7 us, against 5.4 / 9.1 us through the serializer alone and 12.2 / 17.0
+# Fast path, measured as above: an observation is encoded in 2.2 us and decoded
+# in 6.2 us, against 5.3 / 8.7 us through the serializer alone and 11.8 / 16.4
 # us through rclpy (the pixels stay a view, not a copy). One per episode.
 
 @functools.lru_cache(maxsize=64)
