@@ -5,7 +5,8 @@ Issue 12, defect 1: one DiagnosticArray whose distraction value held a
 400-digit integer, ``1e400`` or 200,000 ``[`` ended simulator_node with a
 traceback. Here such messages go to a running simulator (on
 ``distractions``), which must log one "dropped distraction" line per message
-and still run the next episodes exactly.
+and still run the next episodes exactly, and to a waiting aurora_node (on
+``ground_truth/distraction``), which must log them and run on.
 """
 
 import json
@@ -15,6 +16,7 @@ import numpy as np
 import pytest
 from raed_ros.cell import Distraction, draw_distraction, Simulator
 from raed_ros.nodes import convert, qos, topics
+from test_nodes_harness import node_command
 from test_nodes_simulator import Client, launch_cell, SCENARIO, SEED, STARTUP_S
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -75,6 +77,27 @@ def test_the_simulator_drops_hostile_distractions_and_goes_on(ros_world):
                               episode.observation)
         assert client.applied[episode_id] == [episode.ground_truth.distraction]
     assert world.graphs[0].processes['simulator_node'].poll() is None
+    assert not any('Traceback' in line for line in world.lines)
+
+
+def test_aurora_node_drops_hostile_applied_distractions_and_goes_on(ros_world, tmp_path):
+    # aurora_node alone: it waits for the graph (graph_wait_s) and meanwhile takes
+    # what arrives on its result topics.
+    world = ros_world
+    world.launch({'aurora_node': node_command('aurora_node', {
+        'scenario': SCENARIO, 'seed': SEED, 'out_dir': str(tmp_path / 'run'),
+        'graph_wait_s': 300.0, 'aurora.iterations': 1, 'aurora.batch_size': 4})})
+    node = world.node('hostile_client')
+    fake = node.create_publisher(DiagnosticArray, topics.APPLIED_DISTRACTION, qos.EPISODE)
+    world.spin_until(lambda: fake.get_subscription_count() > 0, STARTUP_S,
+                     'aurora_node on ground_truth/distraction')
+    values = hostile_values()
+    for episode_id, value in enumerate(values.values(), start=40):
+        fake.publish(hostile_message(episode_id, value))
+    world.spin_until(lambda: sum('[aurora_node]' in line and 'dropped applied distraction'
+                                 in line for line in world.lines) >= len(values), 60,
+                     'one drop line per hostile message')
+    assert world.graphs[0].processes['aurora_node'].poll() is None
     assert not any('Traceback' in line for line in world.lines)
 
 
