@@ -44,6 +44,8 @@ DECODERS = {
     'read_image': wire.read_image,
     'read_point_cloud': wire.read_point_cloud,
     'read_diagnostic_array': wire.read_diagnostic_array,
+    **{f'deserialize/{name}': (lambda m, name=name: wire.deserialize(m, name))
+       for name in wire.TYPE_NAMES + (wire.HEADER,)},
 }
 
 

@@ -165,6 +165,7 @@ def _as_bytes(data):
     raise DecodeError(f'expected serialized bytes, got {type(data).__name__}')
 
 
+@decoder
 def deserialize(data, typename):
     """
     Return the rosbags message object in ``data`` (serialized ``typename``).
