@@ -124,7 +124,7 @@ def test_junk_commands_and_verdicts_do_not_grow_the_nodes(ros_world):
         # nodes took the junk before it on the command topic.
         sentinel = 10 ** 9 + len(rounds)
         rounds.append(sentinel)
-        client.send([np.full(4, 0.45)], first_id=sentinel)
+        publish(client.commands, convert.controller_to_joint_state_bytes([0.45] * 4, sentinel))
         client.wait_results([sentinel], timeout_s=120)
         assert client.applied[sentinel] == [draw_distraction(SCENARIO, 1.0, SEED, sentinel)]
 
@@ -134,7 +134,7 @@ def test_junk_commands_and_verdicts_do_not_grow_the_nodes(ros_world):
     for _ in range(JUNK // ROUND):
         send_round()
     # A last verdict message that is dropped: once it is, the junk verdicts before it are in.
-    verdicts.publish(convert.distractions_to_message_bytes([(1, None)], 'table').replace(
+    publish(verdicts, convert.distractions_to_message_bytes([(1, None)], 'table').replace(
         b'none', b'nope'))
     drops = DropCounter(world)
     sent = WARM_UP + JUNK
