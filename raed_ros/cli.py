@@ -16,6 +16,8 @@ COMMANDS = {
     'run': ('raed_ros.aurora.run', 'one AURORA run in-process (resumable)'),
     'cell': ('raed_ros.nodes.cell', 'start the ROS 2 node graph and run AURORA through it'),
     'experiment': ('raed_ros.experiment.sweep', 'the stochasticity sweep with its figures'),
+    'analyze': ('raed_ros.bag.analyze', 'rebuild a recorded run from its bag, offline (no ROS)'),
+    'replay': ('raed_ros.nodes.replay', "republish a bag's messages on the live graph"),
 }
 BENCHMARKS = {
     'sim': ('raed_ros.bench.sim', 'episodes per second, batched vs one at a time'),

@@ -36,6 +36,8 @@ def add_arguments(parser):
     parser.add_argument('--resume', nargs='?', const=True, default=False, metavar='DIR',
                         help='continue the run in DIR (or --out) from its checkpoint')
     parser.add_argument('--quiet', action='store_true', help='no progress line')
+    parser.add_argument('--record', nargs='?', const='mcap', choices=('mcap', 'sqlite3'),
+                        help='also record the graph messages into OUT/bag (mcap or sqlite3)')
 
 
 def overrides_from(args):
@@ -68,8 +70,14 @@ def main(args):
         print(f'raed run: {error}', file=sys.stderr)
         return 2
     from raed_ros.aurora.runner import Interrupted, run_inprocess
+    run = run_inprocess
+    if getattr(args, 'record', None):
+        import functools
+
+        from raed_ros.nodes.record_run import run_recorded
+        run = functools.partial(run_recorded, storage=args.record)
     try:
-        summary = run_inprocess(config, out, resume=resume, progress=not args.quiet)
+        summary = run(config, out, resume=resume, progress=not args.quiet)
     except Interrupted as stop:
         print(f'\nraed run: {stop}; checkpoint in {out}; continue with '
               f'raed run --resume {out}', file=sys.stderr)

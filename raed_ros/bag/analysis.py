@@ -1,0 +1,255 @@
+"""
+Rebuild a recorded run from its bag and recompute the Sec. 4.3 metrics, without ROS.
+
+The bag holds every episode's command, observation, ground truth and
+distraction, but not which episodes the collection kept: that depends on the
+representation's BDs, which change with every training. The analysis
+therefore replays the AURORA core (:class:`raed_ros.aurora.Aurora`, same
+config and seed, so the same asks) and answers each ask from the bag instead
+of a simulator, checking that the recorded command of every episode is the
+one the core asks for (a bag of another run or graph fails there). The
+metrics come from the recorded ground truth: as happened from the episodes'
+own, distraction-free ones from the recorded clean re-evaluation, through the
+run recorder's own ``measure``. ``analysis.csv`` gets one row per iteration;
+with the run's ``metrics.csv`` beside the bag both are compared value by
+value (they must be equal to the last digit).
+"""
+
+import csv
+import math
+import pathlib
+import tempfile
+
+import numpy as np
+import yaml
+
+from raed_ros import config as config_io
+from raed_ros import run_config as run_config_io
+from raed_ros.bag import episodes as episodes_io
+from raed_ros.bag import reader
+from raed_ros.bag.writer import BAG_FORMAT
+
+BAG_NAME = 'bag'
+COMPARED = ('collection_size', 'l', 'added', 'rejected')
+ANGLE_TOLERANCE = 1e-9
+
+
+class AnalysisError(ValueError):
+    """The bag cannot be analysed; the message says why."""
+
+
+def find_bags(path):
+    """Return the bag directories of a run directory (``bag``, ``bag.1`` ...) or ``[path]``."""
+    path = pathlib.Path(path)
+    if (path / 'metadata.yaml').is_file() or any(path.glob('*.mcap')) or \
+            any(path.glob('*.db3')):
+        return [path]
+    bags = sorted((p for p in path.glob(BAG_NAME + '*') if p.is_dir()),
+                  key=lambda p: (len(p.name), p.name))
+    if not bags:
+        raise AnalysisError(f'{path}: neither a bag nor a run directory with a {BAG_NAME}/ '
+                            '(record with raed cell --record or raed run --record)')
+    return bags
+
+
+def run_config_of(bag):
+    """Return the RunConfig a bag was recorded with; AnalysisError for a foreign bag."""
+    custom = bag.custom_data
+    document = custom.get('raed_ros.config')
+    if not document:
+        raise AnalysisError(f'{bag.path}: no raed_ros run config in its metadata: not a bag '
+                            'recorded by raed_ros (recorder_node / raed run --record)')
+    if custom.get('raed_ros.format') != BAG_FORMAT:
+        raise AnalysisError(f'{bag.path}: bag format {custom.get("raed_ros.format")!r} '
+                            f'(package {custom.get("raed_ros.version")}); this package reads '
+                            f'{BAG_FORMAT!r}')
+    try:
+        tree = yaml.safe_load(document)
+        flat = config_io.flatten(tree[config_io.WILDCARD_NODE]['ros__parameters'])
+        return run_config_io.from_parameters(flat)
+    except (yaml.YAMLError, KeyError, TypeError, ValueError) as error:
+        raise AnalysisError(f'{bag.path}: its run config does not load here ({error}); '
+                            'recorded by another package version?') from None
+
+
+def _ground_truth(truth, distraction):
+    from raed_ros.cell import Distraction, GroundTruth
+    positions, moved, trajectory = truth
+    return GroundTruth(final_positions=positions, trajectory=trajectory, moved=moved,
+                       distraction=None if distraction is None else
+                       Distraction.from_dict(distraction))
+
+
+def _check_commands(table, ids, controllers, what):
+    """Raise AnalysisError unless every recorded command is what the core asks for."""
+    from raed_ros.bag.messages import angles_to_controller
+    for episode_id, controller in zip(ids, controllers):
+        angles = table.get(int(episode_id))
+        if angles is None:
+            continue
+        if angles.shape != controller.shape or \
+                np.abs(angles_to_controller(angles) - controller).max() > ANGLE_TOLERANCE:
+            raise AnalysisError(f'{what} of episode {episode_id} in the bag is not the one '
+                                'this run config asks for: a bag of another run, or of '
+                                'another package version')
+
+
+class _CleanFromBag:
+    """The run recorder's clean evaluator, answered from the recorded re-evaluation."""
+
+    def __init__(self, episodes):
+        self.episodes = episodes
+        self.ids = episodes.clean_ids()
+        self.next = 0
+
+    def __call__(self, controllers):
+        ids = self.ids[self.next:self.next + len(controllers)]
+        self.next += len(controllers)
+        if len(ids) < len(controllers):
+            raise AnalysisError('the bag holds fewer clean re-evaluation episodes than the '
+                                'metrics need (recording started late or stopped early)')
+        _check_commands(self.episodes.clean_commands, ids, np.asarray(controllers),
+                        'clean re-evaluation command')
+        missing = [i for i in ids if i not in self.episodes.truths]
+        if missing:
+            raise AnalysisError(f'clean re-evaluation ground truth of {len(missing)} '
+                                'episode(s) is not in the bag')
+        return [_ground_truth(self.episodes.truths[i], None) for i in ids]
+
+
+def _iterations(episodes, search):
+    """Return how many iterations the bag covers (its diagnostics, else its commands)."""
+    done = [int(values['iteration']) for _, values in episodes.diagnostics
+            if 'iteration' in values]
+    return max(done) if done else search.iterations
+
+
+def rebuild(episodes, run_config, progress=None):
+    """
+    Replay the run against the recorded episodes; return ``(rows, search)``.
+
+    Each row: iteration, episodes asked, observations / ground truths /
+    applied distractions found in the bag, distracted episodes, collection
+    size, L, added, rejected and, on the metrics cadence, the metrics.
+    """
+    from raed_ros.aurora import Aurora
+    from raed_ros.aurora.metrics import metric_names
+    from raed_ros.aurora.recorder import RunRecorder
+    search = Aurora(run_config.scenario, run_config.method, seed=run_config.seed,
+                    config=run_config.aurora, training=run_config.training)
+    # measure() writes nothing: the directory is never created.
+    recorder = RunRecorder(pathlib.Path(tempfile.gettempdir()) / 'raed_analyze_unused', run_config, clean_evaluator=_CleanFromBag(episodes),
+                           progress=False)
+    rows = []
+    last = min(_iterations(episodes, search), search.iterations)
+    while search.iteration < last:
+        batch = search.ask()
+        if not any(int(i) in episodes.commands for i in batch.episode_ids):
+            raise AnalysisError(f'iteration {batch.iteration}: none of its commands is in the '
+                                'bag (recording started late, or a bag of another run)')
+        _check_commands(episodes.commands, batch.episode_ids, batch.controllers, 'the command')
+        observations, truths = [], []
+        for episode_id in batch.episode_ids:
+            episode_id = int(episode_id)
+            truth = episodes.truths.get(episode_id)
+            observations.append(episodes.observations.get(episode_id))
+            truths.append(None if truth is None else
+                          _ground_truth(truth, episodes.applied.get(episode_id)))
+        report = search.tell(batch.episode_ids, observations, truths)
+        ids = [int(i) for i in batch.episode_ids]
+        row = {'iteration': report.iteration, 'episodes': len(ids),
+               'observations': sum(i in episodes.observations for i in ids),
+               'ground_truths': sum(i in episodes.truths for i in ids),
+               'applied_distractions': sum(i in episodes.applied for i in ids),
+               'distracted': sum(episodes.applied.get(i) is not None for i in ids),
+               'collection_size': report.collection_size, 'l': report.threshold,
+               'added': report.added, 'rejected': len(report.rejected)}
+        if search.done or report.iteration % run_config.aurora.metrics_every == 0:
+            values, _ = recorder.measure(search)
+            row.update(values)
+        else:
+            row.update({name: '' for name in metric_names(run_config.scenario)})
+        rows.append(row)
+        if progress:
+            progress(row)
+    return rows, search
+
+
+def write_rows(path, rows):
+    """Write ``rows`` (dicts with the same keys) as a CSV file."""
+    with open(path, 'w', newline='') as stream:
+        writer = csv.DictWriter(stream, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _same(a, b):
+    a = '' if a is None else str(a)
+    b = '' if b is None else str(b)
+    if a in ('', 'nan') or b in ('', 'nan'):
+        return a in ('', 'nan') and b in ('', 'nan')
+    return float(a) == float(b)
+
+
+def compare(rows, metrics_csv, scenario):
+    """Return the differences between the rebuilt rows and the run's metrics.csv (none: [])."""
+    from raed_ros.aurora.metrics import metric_names
+    with open(metrics_csv, newline='') as stream:
+        recorded = {int(r['iteration']): r for r in csv.DictReader(stream)}
+    differences = []
+    for row in rows:
+        theirs = recorded.get(row['iteration'])
+        if theirs is None:
+            differences.append(f'iteration {row["iteration"]}: not in {metrics_csv}')
+            continue
+        for name in COMPARED + metric_names(scenario):
+            if not _same(row.get(name), theirs.get(name)):
+                differences.append(f'iteration {row["iteration"]} {name}: bag '
+                                   f'{row.get(name)!r}, metrics.csv {theirs.get(name)!r}')
+    return differences
+
+
+def load(path):
+    """Open every bag of ``path``; return ``(bags, episodes, run_config, warnings)``."""
+    bags, warnings = [], []
+    try:
+        for bag_path in find_bags(path):
+            bags.append(reader.open_bag(bag_path))
+    except reader.BagError as error:
+        raise AnalysisError(str(error)) from None
+    config = run_config_of(bags[0])
+    episodes = episodes_io.Episodes()
+    for bag in bags:
+        if run_config_of(bag).to_parameters() != config.to_parameters():
+            raise AnalysisError(f'{bag.path}: recorded with another run config than '
+                                f'{bags[0].path}')
+        if bag.recovered:
+            warnings.append(f'{bag.path}: recovered ({bag.custom_data["raed_ros.recovered"]}); '
+                            'messages after the last flush are lost')
+        start = bag.custom_data.get('raed_ros.recording_start', 'unknown')
+        if start != 'start':
+            warnings.append(f'{bag.path}: recording started {start}')
+        part = episodes_io.index(bag)
+        for name in ('commands', 'clean_commands', 'observations', 'truths', 'verdicts',
+                     'applied'):
+            table = getattr(episodes, name)
+            for key, value in getattr(part, name).items():
+                table.setdefault(key, value)
+        episodes.diagnostics += part.diagnostics
+        episodes.bds += part.bds
+        episodes.counts.update(part.counts)
+        episodes.problems += part.problems
+        bag.close()
+    if episodes.counts['undecodable']:
+        warnings.append(f'{episodes.counts["undecodable"]} message(s) did not decode, e.g. '
+                        + '; '.join(episodes.problems[:3]))
+    return bags, episodes, config, warnings
+
+
+def finite(value):
+    """Return ``value`` as a float, None for empty / NaN (for JSON)."""
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return None
+    return None if math.isnan(value) else value
