@@ -30,6 +30,7 @@ setup(
             'simulator_node = raed_ros.nodes.simulator_node:main',
             'distraction_node = raed_ros.nodes.distraction_node:main',
             'aurora_node = raed_ros.nodes.aurora_node:main',
+            'recorder_node = raed_ros.nodes.recorder_node:main',
         ],
     },
 )

@@ -14,6 +14,8 @@ from raed_ros import run_config
 from raed_ros.nodes import launcher
 import yaml
 
+RECORDER_NODE = 'recorder_node'
+
 
 def add_arguments(parser):
     """Register the options of ``raed cell``."""
@@ -27,6 +29,8 @@ def add_arguments(parser):
                         help='leave the distraction node out (the cell runs distraction-free)')
     parser.add_argument('--timeout', type=float, default=None,
                         help='stop the graph after this many seconds')
+    parser.add_argument('--record', nargs='?', const='mcap', choices=('mcap', 'sqlite3'),
+                        help='also start recorder_node: the graph topics into OUT/bag')
 
 
 def parse_overrides(pairs):
@@ -41,24 +45,34 @@ def parse_overrides(pairs):
 
 
 def graph_commands(config_path, out_dir, resume=False, overrides=None, namespace='',
-                   executables=None, distraction_node=True, node_parameters=None):
+                   executables=None, distraction_node=True, node_parameters=None,
+                   record=None):
     """
     Return ``{node: argv}`` for the graph.
 
     ``executables`` maps node name -> program (as ``ros2 run`` resolves it);
     by default each node runs as ``python -m raed_ros.nodes.<node>``.
     ``node_parameters`` maps node name -> extra parameters for that node.
+    ``record`` (``mcap`` / ``sqlite3``) adds recorder_node, writing ``out_dir/bag``;
+    aurora_node then also waits for it before the first batch.
     """
     nodes = [n for n in launcher.NODES if distraction_node or n != 'distraction_node']
+    if record:
+        nodes.insert(0, RECORDER_NODE)
     extra = {name: {} for name in nodes}
     extra['aurora_node'].update({'out_dir': str(pathlib.Path(out_dir).resolve()),
                                  'resume': bool(resume),
-                                 'expected_command_subscribers': 2 if distraction_node else 1})
+                                 'expected_command_subscribers': (2 if distraction_node else 1)
+                                 + (1 if record else 0)})
+    if record:
+        extra[RECORDER_NODE].update({'out_dir': str(pathlib.Path(out_dir).resolve()),
+                                     'storage': record})
     for name, values in (node_parameters or {}).items():
         extra[name].update(values)
     commands = {}
     for name in nodes:
-        program = [executables[name]] if executables else launcher.module_command(name)
+        program = [executables[name]] if executables and name in executables else \
+            launcher.module_command(name)
         parameters = dict(overrides or {})
         parameters.update(extra[name])
         commands[name] = program + launcher.node_arguments(config_path, parameters, namespace)
@@ -80,7 +94,8 @@ def main(args):
           f'{resolved.stochasticity}, seed {resolved.seed} -> {out_dir}', flush=True)
     commands = graph_commands(args.config and str(pathlib.Path(args.config).resolve()),
                               out_dir, args.resume, overrides, args.namespace,
-                              distraction_node=not args.no_distraction_node)
+                              distraction_node=not args.no_distraction_node,
+                              record=getattr(args, 'record', None))
     stop = StopFlag().install()
     with launcher.ProcessGraph(commands) as graph:
         graph.hurry = stop.repeated

@@ -1,0 +1,157 @@
+"""
+recorder_node: the graph's topics into a rosbag2 bag, written as received.
+
+Every subscription is raw (``raw=True``): a message's bytes go into the bag
+as they came off the wire, never deserialised and re-serialised, so
+recording costs a copy per message and the bag holds exactly what the nodes
+exchanged. Storage is MCAP (default) or sqlite3, rosbag2 metadata version 9;
+each topic's connection carries the QoS its publishers offer (asked from the
+graph when its first message arrives) and the bag's custom data the run's
+config, seed, package version and ``git describe``
+(:mod:`raed_ros.bag.writer`). The bag is flushed at least once a second, so
+a recorder killed with SIGKILL loses at most the last second. A recorder that
+starts after the run did (the run directory already has iterations) or
+restarts (a bag exists: it writes ``bag.1`` ...) says so in ``custom_data``
+(``raed_ros.recording_start``). SIGINT / SIGTERM: it takes what is queued,
+closes the bag and exits 0.
+"""
+
+import csv
+import importlib
+import pathlib
+import sys
+import time
+
+from raed_ros.bag import graph as bag_graph
+from raed_ros.bag import writer as bag_writer
+from raed_ros.nodes import qos, runtime
+from rclpy.node import Node
+from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                QosReliability, QosTime)
+
+NODE_PARAMETERS = {
+    'out_dir': 'runs/cell',      # the bag goes to out_dir/bag (bag.1 ... when one exists)
+    'bag_path': '',              # or exactly here
+    'storage': 'mcap',           # mcap | sqlite3
+    'topics': list(bag_graph.DEFAULT_TOPICS),
+    'camera_topic': '',          # a real cell's camera stream (sensor_msgs/Image): opt-in
+    'flush_s': bag_writer.FLUSH_S,
+}
+SUBSCRIPTION_QOS = {'episode': qos.EPISODE, 'latched': qos.LATCHED, 'sensor': qos.SENSOR}
+
+
+def message_class(msgtype):
+    """Return the Python message class of ``pkg/msg/Name``."""
+    package, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{package}.msg'), name)
+
+
+def _qos_time(duration):
+    nanoseconds = int(duration.nanoseconds)
+    return QosTime(nanoseconds // 10 ** 9, nanoseconds % 10 ** 9)
+
+
+def offered_qos(profile):
+    """Return an rclpy QoSProfile (what a publisher offers) as a rosbags ``Qos``."""
+    return Qos(QosHistory(int(profile.history)), int(profile.depth),
+               QosReliability(int(profile.reliability)), QosDurability(int(profile.durability)),
+               _qos_time(profile.deadline), _qos_time(profile.lifespan),
+               QosLiveliness(int(profile.liveliness)),
+               _qos_time(profile.liveliness_lease_duration),
+               bool(profile.avoid_ros_namespace_conventions))
+
+
+def recording_start(out_dir, restarted):
+    """Say whether recording starts with the run, after it started, or after a restart."""
+    metrics = pathlib.Path(out_dir) / 'metrics.csv'
+    done = 0
+    if metrics.is_file():
+        with open(metrics, newline='') as stream:
+            done = sum(1 for _ in csv.DictReader(stream))
+    if done:
+        return f'late: the run directory already had {done} iteration(s)'
+    return 'restart: an earlier bag exists' if restarted else 'start'
+
+
+class RecorderNode(Node):
+    """Raw subscriptions to the recorded topics, written into one bag."""
+
+    def __init__(self):
+        """Declare parameters, open the bag and subscribe."""
+        super().__init__('recorder_node')
+        self.run = runtime.declare_run_parameters(self)
+        self.params = runtime.declare_node_parameters(self, NODE_PARAMETERS)
+        runtime.warn_undeclared(self)
+        wanted = [t for t in self.params['topics'] if t]
+        unknown = [t for t in wanted if t not in bag_graph.TOPICS]
+        if unknown:
+            raise ValueError(f'topics: not topics of the graph: {unknown}; '
+                             f'known: {list(bag_graph.TOPICS)}')
+        recorded = {t: bag_graph.TOPICS[t] for t in wanted}
+        if self.params['camera_topic']:
+            recorded[self.params['camera_topic']] = (bag_graph.CAMERA_TYPE, 'sensor')
+        base = pathlib.Path(self.params['bag_path'] or
+                            pathlib.Path(self.params['out_dir']) / 'bag')
+        path = bag_writer.free_path(base)
+        start = recording_start(self.params['out_dir'], path != base)
+        from raed_ros.nodes.record_run import bag_custom_data
+        base.parent.mkdir(parents=True, exist_ok=True)
+        self.bag = bag_writer.BagWriter(path, self.params['storage'], bag_custom_data(
+            self.run, start, source='recorder_node', namespace=self.get_namespace()),
+            flush_s=self.params['flush_s'])
+        self.types = {}
+        self.subscriptions_ = []
+        for topic, (msgtype, profile) in recorded.items():
+            name = self.resolve_topic_name(topic)
+            self.types[name] = (msgtype, profile)
+            self.subscriptions_.append(self.create_subscription(
+                message_class(msgtype), topic, self._callback(name),
+                SUBSCRIPTION_QOS[profile], raw=True))
+        self.received = 0
+        self.get_logger().info(f'recording {len(recorded)} topic(s) into {path} '
+                               f'({self.params["storage"]}, recording {start})')
+
+    def _callback(self, name):
+        def record(data):
+            stamp = time.time_ns()
+            if name not in self.bag.connections:
+                self._add_connection(name)
+            self.bag.write(name, stamp, data)
+            self.received += 1
+        return record
+
+    def _add_connection(self, name):
+        msgtype, profile = self.types[name]
+        offered = [offered_qos(info.qos_profile)
+                   for info in self.get_publishers_info_by_topic(name)]
+        self.bag.add_topic(name, msgtype, offered or [bag_graph.PROFILES[profile]])
+
+    def close(self):
+        """Take what is still queued and complete the bag."""
+        runtime.drain(self.subscriptions_)
+        self.bag.close()
+        self.get_logger().info(f'bag closed: {self.received} message(s), '
+                               + ', '.join(f'{t} {n}' for t, n in self.bag.counts.items()))
+
+
+def main(args=None):
+    """Record until SIGINT / SIGTERM, then close the bag; exit 0 (2 on bad parameters)."""
+    stop, executor = runtime.start(args)
+    try:
+        node = RecorderNode()
+    except ValueError as error:
+        print(f'recorder_node: {error}', file=sys.stderr)
+        return 2
+    executor.add_node(node)
+    try:
+        while not stop:
+            runtime.spin_slice(executor, node.subscriptions_, timeout_s=runtime.SERVE_SLICE_S)
+            node.bag.maybe_flush()
+        node.close()
+    finally:
+        runtime.finish(node, executor)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
