@@ -126,11 +126,13 @@ def _iterations(episodes, search):
 
 def rebuild(episodes, run_config, progress=None):
     """
-    Replay the run against the recorded episodes; return ``(rows, search)``.
+    Replay the run against the recorded episodes; return ``(rows, search, warnings)``.
 
     Each row: iteration, episodes asked, observations / ground truths /
     applied distractions found in the bag, distracted episodes, collection
-    size, L, added, rejected and, on the metrics cadence, the metrics.
+    size, L, added, rejected and, on the metrics cadence, the metrics. A bag
+    that ends early (a killed recorder, a stopped run) ends the rebuild with
+    a warning at the last iteration it covers.
     """
     from raed_ros.aurora import Aurora
     from raed_ros.aurora.metrics import metric_names
@@ -138,15 +140,22 @@ def rebuild(episodes, run_config, progress=None):
     search = Aurora(run_config.scenario, run_config.method, seed=run_config.seed,
                     config=run_config.aurora, training=run_config.training)
     # measure() writes nothing: the directory is never created.
-    recorder = RunRecorder(pathlib.Path(tempfile.gettempdir()) / 'raed_analyze_unused', run_config, clean_evaluator=_CleanFromBag(episodes),
-                           progress=False)
-    rows = []
+    recorder = RunRecorder(pathlib.Path(tempfile.gettempdir()) / 'raed_analyze_unused',
+                           run_config, clean_evaluator=_CleanFromBag(episodes), progress=False)
+    rows, warnings = [], []
     last = min(_iterations(episodes, search), search.iterations)
     while search.iteration < last:
         batch = search.ask()
-        if not any(int(i) in episodes.commands for i in batch.episode_ids):
-            raise AnalysisError(f'iteration {batch.iteration}: none of its commands is in the '
-                                'bag (recording started late, or a bag of another run)')
+        present = sum(int(i) in episodes.commands for i in batch.episode_ids)
+        if present < len(batch.episode_ids):
+            if not rows:
+                raise AnalysisError(f'iteration {batch.iteration}: {present} of its '
+                                    f'{len(batch.episode_ids)} commands are in the bag '
+                                    '(recording started late, or a bag of another run)')
+            warnings.append(f'the bag ends during iteration {batch.iteration} ({present} of '
+                            f'{len(batch.episode_ids)} commands): rebuilt up to iteration '
+                            f'{rows[-1]["iteration"]}')
+            break
         _check_commands(episodes.commands, batch.episode_ids, batch.controllers, 'the command')
         observations, truths = [], []
         for episode_id in batch.episode_ids:
@@ -165,14 +174,19 @@ def rebuild(episodes, run_config, progress=None):
                'collection_size': report.collection_size, 'l': report.threshold,
                'added': report.added, 'rejected': len(report.rejected)}
         if search.done or report.iteration % run_config.aurora.metrics_every == 0:
-            values, _ = recorder.measure(search)
+            try:
+                values, _ = recorder.measure(search)
+            except AnalysisError as error:
+                warnings.append(f'iteration {report.iteration}: {error}; rebuilt up to '
+                                f'iteration {report.iteration - 1}')
+                break
             row.update(values)
         else:
             row.update({name: '' for name in metric_names(run_config.scenario)})
         rows.append(row)
         if progress:
             progress(row)
-    return rows, search
+    return rows, search, warnings
 
 
 def write_rows(path, rows):

@@ -128,7 +128,10 @@ def analyze(path, out=None, retrain_methods=(), figures_on=True, log=print):
     out.mkdir(parents=True, exist_ok=True)
     log(f'raed analyze: {len(bags)} bag(s), {sum(episodes.counts.values())} messages; '
         f'{config.scenario}, {config.method}, p = {config.stochasticity}, seed {config.seed}')
-    rows, search = analysis.rebuild(episodes, config)
+    rows, search, rebuild_warnings = analysis.rebuild(episodes, config)
+    for warning in rebuild_warnings:
+        log(f'raed analyze: warning: {warning}')
+    warnings = warnings + rebuild_warnings
     if not rows:
         raise analysis.AnalysisError(f'{path}: the bag covers no complete iteration')
     analysis.write_rows(out / 'analysis.csv', rows)

@@ -4,9 +4,8 @@ A rosbag2 bag (metadata version 9, what Jazzy reads) that survives SIGKILL.
 rosbags writes MCAP in chunks of 1 MiB and sqlite3 in one transaction
 committed at close, so a killed writer would lose everything since its last
 chunk / ever. :class:`BagWriter` therefore closes the pending MCAP chunk and
-flushes the file, or commits the sqlite3 transaction, at least every
-``flush_s`` seconds (default 1): a killed recorder loses at most the last
-second. The run's identity (config, seed, package version, git describe,
+flushes the file, or commits the sqlite3 transaction, every ``flush_s``
+seconds (default 0.5): a killed recorder loses at most the last second. The run's identity (config, seed, package version, git describe,
 when recording started) goes into the bag's ``custom_data`` at close and, for
 a bag that never gets closed, into ``recording.json`` beside the storage file
 at open; :mod:`raed_ros.bag.reader` reads either.
@@ -18,14 +17,15 @@ import pathlib
 import subprocess
 import time
 
+import raed_ros
 from rosbags.rosbag2 import StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
 
-import raed_ros
-
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 SIDECAR = 'recording.json'
-FLUSH_S = 1.0
+# Flushed this often; the recorder checks every 0.25 s (runtime.SERVE_SLICE_S), so a
+# kill loses at most 0.75 s of messages.
+FLUSH_S = 0.5
 BAG_FORMAT = 'raed_ros.bag/1'
 _TYPESTORE = None
 
