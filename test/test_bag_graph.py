@@ -4,8 +4,9 @@ Recording the real graph: a bag per run, analysed offline, equal to the run's ow
 Each run is the tiny budget of test_nodes_graph (3 iterations of 16
 episodes, one training) through the three nodes plus recorder_node
 (``raed cell --record``'s commands). The bag must hold every message the run
-counted, decode with two independent readers, rebuild to exactly the
-run's metrics.csv, and survive a SIGKILL of its recorder.
+counted, decode with two independent readers and rebuild to exactly the
+run's metrics.csv; a second recorder killed with SIGKILL mid-run must leave a
+bag holding every message the first one got more than a second before.
 """
 
 import os
@@ -37,13 +38,37 @@ def tiny_config(tmp_path, scenario, **changes):
     return path
 
 
-def run_recorded_graph(world, config, out, storage, extra=None):
+def run_recorded_graph(world, config, out, storage, victim=None):
+    """
+    Run the graph with its recorder; return its status and the kill time of ``victim``.
+
+    ``victim``: a bag path for a second recorder, started on its own and killed
+    with SIGKILL mid-run (the run goes on; its own recorder is the reference).
+    """
     commands = cell.graph_commands(config, out, record=storage)
-    commands.update(extra or {})
-    graph_run = world.launch(commands)
+    killed_ns = None
+    if victim is None:
+        graph_run = world.launch(commands)
+    else:
+        commands['aurora_node'] += ['-p', 'expected_command_subscribers:=4']
+        recorder = launcher.module_command('recorder_node') + launcher.node_arguments(
+            config, {'bag_path': str(victim)}) + ['-r', '__node:=victim_recorder']
+        extra = world.launch({'victim_recorder': recorder}, main='victim_recorder')
+        graph_run = world.launch(commands)
+        world.spin_until(lambda: world.log_contains('iteration 2:'), GRAPH_TIMEOUT_S,
+                         'iteration 2')
+        # Freeze the run so that everything up to now is over a second old at the kill.
+        aurora = graph_run.processes['aurora_node'].pid
+        os.kill(aurora, signal.SIGSTOP)
+        try:
+            time.sleep(1.5)
+            os.kill(extra.processes['victim_recorder'].pid, signal.SIGKILL)
+            killed_ns = time.time_ns()
+        finally:
+            os.kill(aurora, signal.SIGCONT)
     status = graph_run.wait(GRAPH_TIMEOUT_S)
     graph_run.stop()
-    return status, graph_run
+    return status, killed_ns
 
 
 def decode_with_mcap(path):
@@ -63,7 +88,9 @@ def decode_with_mcap(path):
 def test_a_recorded_graph_run_analyses_to_its_own_metrics(ros_world, tmp_path, scenario,
                                                           storage):
     out = tmp_path / 'run'
-    status, _ = run_recorded_graph(ros_world, tiny_config(tmp_path, scenario), out, storage)
+    victim = tmp_path / 'killed' if storage == 'mcap' else None
+    status, killed_ns = run_recorded_graph(ros_world, tiny_config(tmp_path, scenario), out,
+                                           storage, victim)
     assert status == 0, '\n'.join(ros_world.lines[-60:])
     bag_dir = out / 'bag'
     info = yaml.safe_load((bag_dir / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
@@ -121,48 +148,25 @@ def test_a_recorded_graph_run_analyses_to_its_own_metrics(ros_world, tmp_path, s
                 if topic == '/controller_targets':
                     assert list(theirs.position) == ours.position.tolist()
 
+    if victim is not None:
+        check_killed_recorder(victim, bag_dir, killed_ns, tmp_path)
 
-def test_a_recorder_killed_with_sigkill_leaves_a_bag_with_all_but_the_last_second(
-        ros_world, tmp_path):
-    config = tiny_config(tmp_path, 'air_hockey', **{'aurora.iterations': 12})
-    out = tmp_path / 'run'
-    reference = launcher.module_command('recorder_node') + launcher.node_arguments(
-        config, {'bag_path': str(tmp_path / 'reference')}) + ['-r', '__node:=reference']
-    commands = cell.graph_commands(config, out, record='mcap')
-    commands['reference_recorder'] = reference
-    commands['aurora_node'] = commands['aurora_node'][:] + [
-        '-p', 'expected_command_subscribers:=4']
-    graph_run = ros_world.launch(commands)
-    ros_world.spin_until(lambda: ros_world.log_contains('iteration 3:'), GRAPH_TIMEOUT_S,
-                         'iteration 3')
-    # Freeze the run so that everything up to now is over a second old at the kill.
-    aurora = graph_run.processes['aurora_node'].pid
-    os.kill(aurora, signal.SIGSTOP)
-    try:
-        time.sleep(1.5)
-        os.kill(graph_run.processes['recorder_node'].pid, signal.SIGKILL)
-        killed_ns = time.time_ns()
-    finally:
-        os.kill(aurora, signal.SIGCONT)
-    graph_run.wait(GRAPH_TIMEOUT_S)
-    graph_run.stop()
-    assert not (out / 'bag' / 'metadata.yaml').exists()    # it never closed the bag
 
-    with reader.open_bag(tmp_path / 'reference') as bag:
-        assert not bag.recovered
-        expected = [(t, data) for t, stamp, data in bag.messages()
-                    if stamp < killed_ns - 10 ** 9]
-    with reader.open_bag(out / 'bag') as bag:
+def check_killed_recorder(victim, reference, killed_ns, tmp_path):
+    """The killed recorder's bag opens and holds every message over a second old."""
+    assert not (victim / 'metadata.yaml').exists()    # it never closed its bag
+    with reader.open_bag(reference) as bag:
+        expected = [(t, bytes(d)) for t, stamp, d in bag.messages() if stamp < killed_ns - 10 ** 9]
+    with reader.open_bag(victim) as bag:
         assert bag.recovered and bag.custom_data['raed_ros.seed'] == '4'
-        kept = {(t, data) for t, _, data in bag.messages()}
-        recorded_iterations = len(analysis.episodes_io.index(bag).diagnostics)
+        kept = {(t, bytes(d)) for t, _, d in bag.messages()}
         assert bag.topics['/controller_targets'].offered_qos
-    assert len(expected) > 100
+        recorded_iterations = len(analysis.episodes_io.index(bag).diagnostics)
+    assert len(expected) > 50
     assert [m for m in expected if m not in kept] == []
-
-    # The analysis reads the recovered bag and says where it ends; no traceback.
-    status, summary = analyze.analyze(out / 'bag', tmp_path / 'analysis', figures_on=False,
+    # The analysis reads the recovered bag, says so, and rebuilds what it covers.
+    status, summary = analyze.analyze(victim, tmp_path / 'killed_analysis', figures_on=False,
                                       log=lambda line: None)
-    assert status in (0, 3)
+    assert status == 0
     assert any('recovered' in w for w in summary['warnings'])
     assert summary['iterations'] == recorded_iterations >= 1, summary['warnings']

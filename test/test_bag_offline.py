@@ -1,0 +1,151 @@
+"""
+Bags without ROS: ``raed run --record``, ``raed analyze``, recovery after a kill, bad bags.
+
+The in-process run records the graph's messages through the nodes' encoders;
+its analysis (pure Python on rosbags, no rclpy) must rebuild the run's own
+metrics.csv to the last digit. A writer killed with SIGKILL must leave a bag
+that opens with every message written before its last flush.
+"""
+
+import csv
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from raed_ros import cli
+from raed_ros.bag import reader, writer
+
+TINY = ['--scenario', 'object_arrangement', '--method', 'raed', '--stochasticity', '0.5',
+        '--seed', '2', '--set', 'aurora.iterations=3', '--set', 'aurora.batch_size=12',
+        '--set', 'aurora.first_training_iteration=2', '--set', 'aurora.training_frequency=2',
+        '--set', 'aurora.metrics_every=1', '--set', 'aurora.figures=false',
+        '--set', 'training.max_epochs=1', '--quiet']
+
+
+@pytest.fixture(scope='module')
+def recorded_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp('inprocess') / 'run'
+    assert cli.main(['run', *TINY, '--out', str(out), '--record']) == 0
+    return out
+
+
+def test_an_in_process_recording_analyses_to_its_metrics_without_rclpy(recorded_run, tmp_path):
+    script = ('import json, sys\n'
+              'from raed_ros.bag import analyze\n'
+              'status, summary = analyze.analyze(sys.argv[1], sys.argv[2], ["ae"], True,\n'
+              '                                  log=lambda line: None)\n'
+              'summary["rclpy"] = sorted(m for m in sys.modules if m.startswith("rclpy"))\n'
+              'print(json.dumps(summary))\n'
+              'sys.exit(status)\n')
+    done = subprocess.run([sys.executable, '-c', script, str(recorded_run), str(tmp_path)],
+                          capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr[-3000:]
+    summary = json.loads(done.stdout.splitlines()[-1])
+    assert summary['rclpy'] == []
+    assert summary['matches_metrics_csv'] and summary['differences'] == []
+    assert summary['iterations'] == 3
+    with open(tmp_path / 'analysis.csv', newline='') as stream:
+        rows = list(csv.DictReader(stream))
+    with open(recorded_run / 'metrics.csv', newline='') as stream:
+        recorded = list(csv.DictReader(stream))
+    for ours, theirs in zip(rows, recorded):
+        for name in ('collection_size', 'diversity', 'no_move', 'no_move_both',
+                     'diversity_as_happened'):
+            assert ours[name] == theirs[name], name       # the same text: every digit
+    assert [int(r['episodes']) for r in rows] == [12, 12, 12]
+    names = {pathlib_name(p) for p in summary['figures']}
+    assert names == {'metrics.png', 'object_positions.png', 'bd_space.png', 'predictions.png'}
+    (retrained,) = summary['retrain']
+    assert retrained['method'] == 'ae' and retrained['members'] == summary['collection_size']
+    bds = np.load(tmp_path / 'retrain_ae_bds.npy')
+    assert bds.shape == (summary['collection_size'], 2) and np.isfinite(bds).all()
+
+
+def pathlib_name(path):
+    return os.path.basename(path)
+
+
+def test_the_recorded_bag_says_what_it_is(recorded_run):
+    with reader.open_bag(recorded_run / 'bag') as bag:
+        assert bag.storage == 'mcap' and not bag.recovered
+        custom = bag.custom_data
+        assert custom['raed_ros.format'] == writer.BAG_FORMAT
+        assert custom['raed_ros.seed'] == '2' and custom['raed_ros.recording_start'] == 'start'
+        assert 'object_arrangement' in custom['raed_ros.config']
+        episode = bag.topics['/controller_targets'].offered_qos[0]
+        assert episode.reliability.name == 'RELIABLE' and episode.history.name == 'KEEP_ALL'
+        latched = bag.topics['/diagnostics'].offered_qos[0]
+        assert latched.durability.name == 'TRANSIENT_LOCAL'
+
+
+KILLED_WRITER = '''
+import os, signal, sys
+from raed_ros.bag.writer import BagWriter
+bag = BagWriter(sys.argv[1], sys.argv[2], {"raed_ros.seed": "9"}, flush_s=3600)
+bag.add_topic("/t", "std_msgs/msg/String")
+for i in range(300):
+    bag.write("/t", i, b"\\x00\\x01\\x00\\x00" + i.to_bytes(4, "little") + bytes(500))
+bag.flush()
+for i in range(300, 340):      # written, never flushed: lost with the process
+    bag.write("/t", i, b"\\x00\\x01\\x00\\x00" + i.to_bytes(4, "little") + bytes(500))
+os.kill(os.getpid(), signal.SIGKILL)
+'''
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_a_writer_killed_with_sigkill_leaves_every_flushed_message(tmp_path, storage):
+    path = tmp_path / 'bag'
+    done = subprocess.run([sys.executable, '-c', KILLED_WRITER, str(path), storage],
+                          capture_output=True, text=True, timeout=120)
+    assert done.returncode == -9, done.stderr
+    assert not (path / 'metadata.yaml').exists()
+    with reader.open_bag(path) as bag:
+        assert bag.recovered and bag.custom_data['raed_ros.seed'] == '9'
+        stamps = [stamp for _, stamp, _ in bag.messages()]
+        assert bag.topics['/t'].msgtype == 'std_msgs/msg/String'
+    assert stamps == list(range(300))
+
+
+def test_an_mcap_cut_anywhere_without_its_summary_is_recovered_up_to_the_cut(tmp_path):
+    path = tmp_path / 'bag'
+    with writer.BagWriter(path, 'mcap', {'raed_ros.seed': '1'}) as bag:
+        bag.add_topic('/t', 'std_msgs/msg/String')
+        sizes = []
+        for i in range(40):
+            bag.write('/t', i, b'\x00\x01\x00\x00' + bytes(100 + i))
+            if i % 10 == 9:
+                bag.flush()
+                sizes.append((i + 1, (path / 'bag.mcap').stat().st_size))
+    for kept, size in sizes:
+        for cut in (size, size + 7):          # at a chunk's end, and into the next one
+            copy = tmp_path / f'cut_{kept}_{cut}'
+            copy.mkdir()
+            shutil.copy(path / writer.SIDECAR, copy / writer.SIDECAR)
+            (copy / 'bag.mcap').write_bytes((path / 'bag.mcap').read_bytes()[:cut])
+            with reader.open_bag(copy) as recovered:
+                assert recovered.recovered
+                assert [s for _, s, _ in recovered.messages()] == list(range(kept))
+
+
+@pytest.mark.parametrize('make, message', [
+    ('empty', 'neither a bag nor a run directory'),
+    ('foreign', 'not a bag recorded by raed_ros'),
+    ('old', 'this package reads'),
+])
+def test_bags_it_cannot_analyse_give_a_clear_error(tmp_path, capsys, make, message):
+    path = tmp_path / 'bag'
+    if make == 'empty':
+        path.mkdir()
+    else:
+        custom = {} if make == 'foreign' else {'raed_ros.format': 'raed_ros.bag/0',
+                                               'raed_ros.config': '/**: {}'}
+        with writer.BagWriter(path, 'mcap', custom) as bag:
+            bag.add_topic('/chatter', 'std_msgs/msg/String')
+            bag.write('/chatter', 1, b'\x00\x01\x00\x00\x03\x00\x00\x00hi\x00\x00')
+    assert cli.main(['analyze', str(path)]) == 2
+    err = capsys.readouterr().err
+    assert message in err and 'Traceback' not in err
