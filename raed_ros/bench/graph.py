@@ -11,6 +11,12 @@ lines also give the simulation seconds summed from metrics.csv, which isolate
 the per-episode messaging cost from start-up. Both runs must end with the
 same collection; the benchmark says whether they did. ``--repeats N`` runs N
 pairs in alternating order and summarises each side's fastest run.
+
+``--record`` adds a third run per repeat: the graph with recorder_node
+(``raed cell --record``), and ``graph_record_s``, ``record_overhead`` =
+graph_record_s / graph_s - 1 and ``record_lost`` (episode messages and
+iteration states the run made that are not in the bag, counted against the
+run's own budget) to the summary.
 """
 
 import csv
@@ -45,6 +51,8 @@ def add_arguments(parser):
     parser.add_argument('--out', help='keep both run directories here (default: a temp dir)')
     parser.add_argument('--timeout', type=float, default=3600.0,
                         help='give up on the graph run after this many seconds')
+    parser.add_argument('--record', action='store_true',
+                        help='also time the graph with recorder_node (record_overhead)')
     parser.add_argument('--repeats', type=int, default=1,
                         help='pairs of runs, in alternating order; the summary takes each '
                         "side's fastest (others' load on a shared machine only slows runs)")
@@ -87,11 +95,27 @@ def _run_line(name, seconds, out_dir):
             'iterations': summary['iterations'], 'collection_size': summary['collection_size']}
 
 
-def run_graph_timed(config_path, out_dir, timeout_s):
+def record_lost(out_dir, run_config):
+    """Count what the run made and its bag lacks: episodes' messages and iteration states."""
+    from raed_ros.bag import episodes as bag_episodes
+    from raed_ros.bag import reader
+    asked = set(range(run_config.aurora.resolved_iterations(run_config.scenario)
+                      * run_config.aurora.batch_size))
+    with reader.open_bag(pathlib.Path(out_dir) / 'bag') as bag:
+        found = bag_episodes.index(bag)
+    lost = sum(len(asked - set(table)) for table in
+               (found.commands, found.verdicts, found.observations, found.truths,
+                found.applied))
+    iterations = len(asked) // run_config.aurora.batch_size
+    lost += max(0, iterations - len(found.diagnostics)) + max(0, iterations - len(found.bds))
+    return lost, sum(found.counts.values())
+
+
+def run_graph_timed(config_path, out_dir, timeout_s, record=None):
     """Run through the node graph; return its JSON line (raises if the graph fails)."""
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    commands = cell.graph_commands(str(config_path), out_dir)
+    commands = cell.graph_commands(str(config_path), out_dir, record=record)
     lines = []
     # A private domain so a benchmark never talks to another graph on this machine.
     env = {'ROS_DOMAIN_ID': os.environ.get('ROS_DOMAIN_ID', str(100 + os.getpid() % 100)),
@@ -104,7 +128,7 @@ def run_graph_timed(config_path, out_dir, timeout_s):
         seconds = time.perf_counter() - tick
     if status != 0:
         raise RuntimeError(f'graph run failed with status {status}:\n' + '\n'.join(lines[-40:]))
-    return _run_line('graph', seconds, out_dir)
+    return _run_line('graph_record' if record else 'graph', seconds, out_dir)
 
 
 def main(args):
@@ -112,7 +136,8 @@ def main(args):
     overrides = dict(DEFAULTS) if not args.config else {}
     overrides.update(cell.parse_overrides(args.set))
     resolved = run_config.load(args.config, overrides)
-    times = {'inprocess': [], 'graph': []}
+    times = {'inprocess': [], 'graph': [], 'graph_record': []}
+    lost = []
     with tempfile.TemporaryDirectory(prefix='raed_bench_graph_') as scratch:
         root = pathlib.Path(args.out or scratch)
         root.mkdir(parents=True, exist_ok=True)
@@ -121,6 +146,9 @@ def main(args):
         print(json.dumps({'config': resolved.to_parameters()}), flush=True)
         for repeat in range(args.repeats):
             order = ('inprocess', 'graph') if repeat % 2 == 0 else ('graph', 'inprocess')
+            if args.record:
+                order = order + ('graph_record',) if repeat % 2 == 0 else \
+                    ('graph_record',) + order
             for name in order:
                 out = root / f'{name}_{repeat}'
                 if out.exists():
@@ -129,7 +157,11 @@ def main(args):
                     if name == 'inprocess':
                         line = run_inprocess_timed(config_path, out, args.timeout)
                     else:
-                        line = run_graph_timed(config_path, out, args.timeout)
+                        line = run_graph_timed(config_path, out, args.timeout,
+                                               'mcap' if name == 'graph_record' else None)
+                    if name == 'graph_record':
+                        line['lost'], line['recorded'] = record_lost(out, resolved)
+                        lost.append(line['lost'])
                 except (RuntimeError, subprocess.TimeoutExpired) as error:
                     print(json.dumps({'error': str(error)}), flush=True)
                     return 1
@@ -141,5 +173,10 @@ def main(args):
     inprocess_s, graph_s = min(times['inprocess']), min(times['graph'])
     summary = {'inprocess_s': round(inprocess_s, 3), 'graph_s': round(graph_s, 3),
                'overhead': round(graph_s / inprocess_s - 1.0, 4)}
+    if args.record:
+        record_s = min(times['graph_record'])
+        summary.update(graph_record_s=round(record_s, 3),
+                       record_overhead=round(record_s / graph_s - 1.0, 4),
+                       record_lost=max(lost))
     print(json.dumps({'summary': summary}), flush=True)
     return 0
