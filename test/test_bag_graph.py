@@ -153,7 +153,7 @@ def test_a_recorded_graph_run_analyses_to_its_own_metrics(ros_world, tmp_path, s
 
 
 def check_killed_recorder(victim, reference, killed_ns, tmp_path):
-    """The killed recorder's bag opens and holds every message over a second old."""
+    """Check that the killed recorder's bag opens and holds every message over a second old."""
     assert not (victim / 'metadata.yaml').exists()    # it never closed its bag
     with reader.open_bag(reference) as bag:
         expected = [(t, bytes(d)) for t, stamp, d in bag.messages() if stamp < killed_ns - 10 ** 9]

@@ -82,7 +82,7 @@ def test_the_recorded_bag_says_what_it_is(recorded_run):
         assert latched.durability.name == 'TRANSIENT_LOCAL'
 
 
-KILLED_WRITER = '''
+KILLED_WRITER = """
 import os, signal, sys
 from raed_ros.bag.writer import BagWriter
 bag = BagWriter(sys.argv[1], sys.argv[2], {"raed_ros.seed": "9"}, flush_s=3600)
@@ -93,7 +93,7 @@ bag.flush()
 for i in range(300, 340):      # written, never flushed: lost with the process
     bag.write("/t", i, b"\\x00\\x01\\x00\\x00" + i.to_bytes(4, "little") + bytes(500))
 os.kill(os.getpid(), signal.SIGKILL)
-'''
+"""
 
 
 @pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])

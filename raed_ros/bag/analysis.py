@@ -21,13 +21,13 @@ import pathlib
 import tempfile
 
 import numpy as np
-import yaml
 
 from raed_ros import config as config_io
 from raed_ros import run_config as run_config_io
 from raed_ros.bag import episodes as episodes_io
 from raed_ros.bag import reader
 from raed_ros.bag.writer import BAG_FORMAT
+import yaml
 
 BAG_NAME = 'bag'
 COMPARED = ('collection_size', 'l', 'added', 'rejected')
@@ -182,7 +182,7 @@ def rebuild(episodes, run_config, progress=None):
                 break
             row.update(values)
         else:
-            row.update({name: '' for name in metric_names(run_config.scenario)})
+            row.update(dict.fromkeys(metric_names(run_config.scenario), ''))
         rows.append(row)
         if progress:
             progress(row)

@@ -21,7 +21,7 @@ _NUMPY_TYPES = {_FLOAT64: '<f8', _INT32: '<i4', _UINT8: 'u1', _UINT32: '<u4', _F
 
 
 def deserialize(data, msgtype):
-    """Return the rosbags message object of serialized ``data``; ValueError if it does not parse."""
+    """Return the rosbags message of serialized ``data``; ValueError if it does not parse."""
     try:
         return typestore().deserialize_cdr(data, msgtype)
     except Exception as error:   # noqa: B902 - any parse failure means a bad message

@@ -5,8 +5,9 @@ rosbags writes MCAP in chunks of 1 MiB and sqlite3 in one transaction
 committed at close, so a killed writer would lose everything since its last
 chunk / ever. :class:`BagWriter` therefore closes the pending MCAP chunk and
 flushes the file, or commits the sqlite3 transaction, every ``flush_s``
-seconds (default 0.5): a killed recorder loses at most the last second. The run's identity (config, seed, package version, git describe,
-when recording started) goes into the bag's ``custom_data`` at close and, for
+seconds (default 0.5): a killed recorder loses at most the last second.
+The run's identity (config, seed, package version, git describe, when
+recording started) goes into the bag's ``custom_data`` at close and, for
 a bag that never gets closed, into ``recording.json`` beside the storage file
 at open; :mod:`raed_ros.bag.reader` reads either.
 """
@@ -31,7 +32,7 @@ _TYPESTORE = None
 
 
 def typestore():
-    """Return the Jazzy typestore (message definitions and hashes), built once."""
+    """Build the Jazzy type store once (message definitions, hashes); return it."""
     global _TYPESTORE
     if _TYPESTORE is None:
         _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)

@@ -20,6 +20,7 @@ import yaml
 
 ACK_WAIT_S = 10.0    # at the end, wait this long for reliable subscribers to have everything
 
+
 def add_arguments(parser):
     """Register the options of ``raed replay``."""
     parser.add_argument('bag', help='a bag directory (or a run directory holding bag/)')
