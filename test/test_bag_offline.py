@@ -17,7 +17,7 @@ import sys
 import numpy as np
 import pytest
 from raed_ros import cli
-from raed_ros.bag import reader, writer
+from raed_ros.bag import analyze, reader, writer
 
 TINY = ['--scenario', 'object_arrangement', '--method', 'raed', '--stochasticity', '0.5',
         '--seed', '2', '--set', 'aurora.iterations=3', '--set', 'aurora.batch_size=12',
@@ -80,6 +80,20 @@ def test_the_recorded_bag_says_what_it_is(recorded_run):
         assert episode.reliability.name == 'RELIABLE' and episode.history.name == 'KEEP_ALL'
         latched = bag.topics['/diagnostics'].offered_qos[0]
         assert latched.durability.name == 'TRANSIENT_LOCAL'
+
+
+def test_a_resumed_run_records_a_second_bag_that_says_so_and_analyses_across_both(tmp_path):
+    out = tmp_path / 'run'
+    command = ['run', *TINY, '--out', str(out), '--record', '--set', 'aurora.checkpoint_every=1']
+    assert cli.main(command + ['--set', 'aurora.iterations=1']) == 0
+    assert cli.main(command + ['--set', 'aurora.iterations=3', '--resume']) == 0
+    with reader.open_bag(out / 'bag.1') as bag:
+        assert bag.custom_data['raed_ros.recording_start'] == 'late: after iteration 1'
+    status, summary = analyze.analyze(out, tmp_path / 'analysis', figures_on=False,
+                                      log=lambda line: None)
+    assert status == 0 and summary['matches_metrics_csv'], summary['differences']
+    assert summary['iterations'] == 3 and len(summary['bags']) == 2
+    assert any('started late' in w for w in summary['warnings'])
 
 
 KILLED_WRITER = """

@@ -30,6 +30,7 @@ from raed_ros.bag.writer import BAG_FORMAT
 import yaml
 
 BAG_NAME = 'bag'
+BUDGET_KEY = 'aurora.iterations'
 COMPARED = ('collection_size', 'l', 'added', 'rejected')
 ANGLE_TOLERANCE = 1e-9
 
@@ -95,7 +96,12 @@ def _check_commands(table, ids, controllers, what):
 
 
 class _CleanFromBag:
-    """The run recorder's clean evaluator, answered from the recorded re-evaluation."""
+    """
+    The run recorder's clean evaluator, answered from the recorded re-evaluation.
+
+    ``episodes`` is one bag's: the ids of a clean re-evaluation restart with
+    each run session (and its bag).
+    """
 
     def __init__(self, episodes):
         self.episodes = episodes
@@ -139,13 +145,19 @@ def rebuild(episodes, run_config, progress=None):
     from raed_ros.aurora.recorder import RunRecorder
     search = Aurora(run_config.scenario, run_config.method, seed=run_config.seed,
                     config=run_config.aurora, training=run_config.training)
-    # measure() writes nothing: the directory is never created.
-    recorder = RunRecorder(pathlib.Path(tempfile.gettempdir()) / 'raed_analyze_unused',
-                           run_config, clean_evaluator=_CleanFromBag(episodes), progress=False)
-    rows, warnings = [], []
+    segments = sorted(episodes.segments or [(1, episodes)], key=lambda s: s[0])
+    recorder, rows, warnings = None, [], []
     last = min(_iterations(episodes, search), search.iterations)
     while search.iteration < last:
         batch = search.ask()
+        if segments and segments[0][0] <= batch.iteration:
+            # A new session of the run (resumed): a new run recorder, empty cache and
+            # all, answered from that session's own clean re-evaluation.
+            # measure() writes nothing: the directory is never created.
+            recorder = RunRecorder(pathlib.Path(tempfile.gettempdir()) / 'raed_analyze_unused',
+                                   run_config, clean_evaluator=_CleanFromBag(segments[0][1]),
+                                   progress=False)
+            segments.pop(0)
         present = sum(int(i) in episodes.commands for i in batch.episode_ids)
         if present < len(batch.episode_ids):
             if not rows:
@@ -186,7 +198,7 @@ def rebuild(episodes, run_config, progress=None):
         rows.append(row)
         if progress:
             progress(row)
-    return rows, search, warnings
+    return rows, search, warnings, recorder
 
 
 def write_rows(path, rows):
@@ -231,12 +243,20 @@ def load(path):
             bags.append(reader.open_bag(bag_path))
     except reader.BagError as error:
         raise AnalysisError(str(error)) from None
-    config = run_config_of(bags[0])
+    # A resumed run may have extended its budget (as raed run --resume allows): the
+    # last session's config has the run's final budget; everything else must match.
+    config = run_config_of(bags[-1])
     episodes = episodes_io.Episodes()
+
+    def comparable(run_config):
+        parameters = run_config.to_parameters()
+        parameters.pop(BUDGET_KEY, None)
+        return parameters
+
     for bag in bags:
-        if run_config_of(bag).to_parameters() != config.to_parameters():
+        if comparable(run_config_of(bag)) != comparable(config):
             raise AnalysisError(f'{bag.path}: recorded with another run config than '
-                                f'{bags[0].path}')
+                                f'{bags[-1].path}')
         if bag.recovered:
             warnings.append(f'{bag.path}: recovered ({bag.custom_data["raed_ros.recovered"]}); '
                             'messages after the last flush are lost')
@@ -244,11 +264,14 @@ def load(path):
         if start != 'start':
             warnings.append(f'{bag.path}: recording started {start}')
         part = episodes_io.index(bag)
-        for name in ('commands', 'clean_commands', 'observations', 'truths', 'verdicts',
-                     'applied'):
+        for name in ('commands', 'observations', 'truths', 'verdicts', 'applied'):
             table = getattr(episodes, name)
             for key, value in getattr(part, name).items():
-                table.setdefault(key, value)
+                if key < episodes_io.CLEAN_EPISODE_IDS:
+                    table.setdefault(key, value)
+        if part.commands:
+            first = min(part.commands) // config.aurora.batch_size + 1
+            episodes.segments.append((first, part))
         episodes.diagnostics += part.diagnostics
         episodes.bds += part.bds
         episodes.counts.update(part.counts)

@@ -42,7 +42,7 @@ def _distracted(search):
     return search.collection['distractions'][:, 0] != 0
 
 
-def _figures(out, rows, search, config, episodes, run_dir):
+def _figures(out, rows, search, config, episodes, run_dir, recorder):
     from raed_ros.bag import figures
     written = []
     folder = out / 'figures'
@@ -50,12 +50,13 @@ def _figures(out, rows, search, config, episodes, run_dir):
     figures.metrics_over_iterations(folder / 'metrics.png', rows, config)
     written.append(folder / 'metrics.png')
     if len(search.collection):
-        from raed_ros.aurora.recorder import RunRecorder
-        recorder = RunRecorder(out, config, clean_evaluator=analysis._CleanFromBag(episodes),
-                               progress=False)
-        clean = recorder.clean_ground_truth(search)
-        arrays = {'clean_' + name: value for name, value in clean.items()}
-        written.append(figures.outcomes(folder, config.scenario, arrays, config))
+        try:
+            clean = recorder.clean_ground_truth(search)   # cached by the last measure
+        except analysis.AnalysisError:
+            clean = None     # a cut bag without the last re-evaluation: no outcome figure
+        if clean:
+            arrays = {'clean_' + name: value for name, value in clean.items()}
+            written.append(figures.outcomes(folder, config.scenario, arrays, config))
         bds = episodes.bds[-1][1] if episodes.bds else search.collection['bds']
         distracted = _distracted(search)
         if len(bds) == len(distracted):
@@ -128,7 +129,7 @@ def analyze(path, out=None, retrain_methods=(), figures_on=True, log=print):
     out.mkdir(parents=True, exist_ok=True)
     log(f'raed analyze: {len(bags)} bag(s), {sum(episodes.counts.values())} messages; '
         f'{config.scenario}, {config.method}, p = {config.stochasticity}, seed {config.seed}')
-    rows, search, rebuild_warnings = analysis.rebuild(episodes, config)
+    rows, search, rebuild_warnings, recorder = analysis.rebuild(episodes, config)
     for warning in rebuild_warnings:
         log(f'raed analyze: warning: {warning}')
     warnings = warnings + rebuild_warnings
@@ -150,7 +151,7 @@ def analyze(path, out=None, retrain_methods=(), figures_on=True, log=print):
             log(f'raed analyze: differs: {line}')
         status = 3 if differences else 0
     if figures_on:
-        summary['figures'] = _figures(out, rows, search, config, episodes, run_dir)
+        summary['figures'] = _figures(out, rows, search, config, episodes, run_dir, recorder)
     summary['retrain'] = [retrain(m, search, config, out, figures_on) for m in retrain_methods]
     (out / 'analysis.json').write_text(json.dumps(summary, indent=2) + '\n')
     return status, summary

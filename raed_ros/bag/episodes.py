@@ -31,6 +31,9 @@ class Episodes:
     bds: list = dataclasses.field(default_factory=list)             # [(t, (N, 2))]
     counts: collections.Counter = dataclasses.field(default_factory=collections.Counter)
     problems: list = dataclasses.field(default_factory=list)
+    # Per bag of a run (a resumed run's recorder starts a new one): its first
+    # iteration and its own Episodes, whose clean ids restart at CLEAN_EPISODE_IDS.
+    segments: list = dataclasses.field(default_factory=list)
 
     def clean_ids(self):
         """Return the clean re-evaluation ids, in the order they were given out."""
