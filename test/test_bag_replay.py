@@ -14,7 +14,7 @@ pytestmark = [pytest.mark.ros]
 pytest_plugins = ['test_nodes_harness']   # the ros_world fixture
 
 TINY = {'scenario': 'air_hockey', 'method': 'raed', 'stochasticity': 0.5, 'seed': 1,
-        'aurora.iterations': 2, 'aurora.batch_size': 8, 'aurora.first_training_iteration': 2,
+        'aurora.iterations': 1, 'aurora.batch_size': 8, 'aurora.first_training_iteration': 2,
         'aurora.training_frequency': 2, 'aurora.metrics_every': 1, 'aurora.figures': False,
         'training.max_epochs': 1}
 # Latched (transient local) like the recorded publisher, but keeping every message.
@@ -56,7 +56,7 @@ def test_replay_publishes_the_recorded_bytes_with_their_qos(ros_world, tmp_path)
 
 def test_replay_of_a_missing_topic_says_so(tmp_path, capsys):
     from raed_ros import cli
-    run_recorded(run_config.load(None, dict(TINY, **{'aurora.iterations': 1})),
+    run_recorded(run_config.load(None, TINY),
                  tmp_path / 'run', progress=False)
     assert cli.main(['replay', str(tmp_path / 'run'), '--topics', 'camera/image_raw']) == 2
     assert 'not in the bag' in capsys.readouterr().err

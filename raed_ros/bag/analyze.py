@@ -19,6 +19,7 @@ import sys
 import numpy as np
 
 from raed_ros.bag import analysis
+from rosbags.rosbag2 import ReaderError
 
 METHODS = ('ae', 'raed', 'raed-kl', 'raed-lin')
 
@@ -162,7 +163,7 @@ def main(args):
     try:
         status, summary = analyze(args.path, args.out, args.retrain, not args.no_figures,
                                   log=lambda line: print(line, file=sys.stderr))
-    except (analysis.AnalysisError, OSError) as error:
+    except (analysis.AnalysisError, OSError, ReaderError) as error:
         print(f'raed analyze: {error}', file=sys.stderr)
         return 2
     print(json.dumps(summary))
