@@ -97,6 +97,13 @@ class BagWriter:
         temporary.write_text(json.dumps({'custom_data': self.custom_data}, indent=1))
         os.replace(temporary, self.path / SIDECAR)
 
+    def update_custom_data(self, data):
+        """Add ``data`` to the custom data (metadata.yaml at close, recording.json now)."""
+        for key, value in data.items():
+            self.custom_data[key] = str(value)
+            self._writer.set_custom_data(key, str(value))
+        self._write_sidecar()
+
     def add_topic(self, topic, msgtype, offered_qos=()):
         """Register ``topic`` of ``msgtype`` with the QoS profiles its publishers offer."""
         if topic in self.connections:

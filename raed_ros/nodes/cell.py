@@ -67,6 +67,9 @@ def graph_commands(config_path, out_dir, resume=False, overrides=None, namespace
     if record:
         extra[RECORDER_NODE].update({'out_dir': str(pathlib.Path(out_dir).resolve()),
                                      'storage': record})
+        if not distraction_node:   # nobody publishes the verdicts
+            from raed_ros.bag.graph import DEFAULT_TOPICS
+            extra[RECORDER_NODE]['topics'] = [t for t in DEFAULT_TOPICS if t != 'distractions']
     for name, values in (node_parameters or {}).items():
         extra[name].update(values)
     commands = {}

@@ -20,12 +20,15 @@ import csv
 import importlib
 import pathlib
 import sys
+import threading
 import time
 
 from raed_ros.bag import graph as bag_graph
 from raed_ros.bag import writer as bag_writer
-from raed_ros.nodes import qos, runtime
+from raed_ros.nodes import qos, runtime, topics
+import rclpy
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
                                 QosReliability, QosTime)
 
@@ -36,8 +39,15 @@ NODE_PARAMETERS = {
     'topics': list(bag_graph.DEFAULT_TOPICS),
     'camera_topic': '',          # a real cell's camera stream (sensor_msgs/Image): opt-in
     'flush_s': bag_writer.FLUSH_S,
+    'match_wait_s': 30.0,        # wait this long for publishers before taking commands
 }
-SUBSCRIPTION_QOS = {'episode': qos.EPISODE, 'latched': qos.LATCHED, 'sensor': qos.SENSOR}
+# Latched topics: transient local like their publishers (a late recorder still gets
+# the latest state) but keeping every message, should the recorder fall behind.
+LATCHED_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+IMPORT_WAIT_S = 120.0   # a stop before the run config was resolved waits this long for it
+SUBSCRIPTION_QOS = {'episode': qos.EPISODE, 'latched': LATCHED_ALL, 'sensor': qos.SENSOR}
 
 
 def message_class(msgtype):
@@ -61,6 +71,11 @@ def offered_qos(profile):
                bool(profile.avoid_ros_namespace_conventions))
 
 
+def _import_run_sections():
+    import raed_ros.aurora  # noqa: F401
+    import raed_ros.models  # noqa: F401
+
+
 def recording_start(out_dir, restarted):
     """Say whether recording starts with the run, after it started, or after a restart."""
     metrics = pathlib.Path(out_dir) / 'metrics.csv'
@@ -79,7 +94,9 @@ class RecorderNode(Node):
     def __init__(self):
         """Declare parameters, open the bag and subscribe."""
         super().__init__('recorder_node')
-        self.run = runtime.declare_run_parameters(self)
+        # The top level only: the whole run config (its training section imports
+        # torch, ~2 s of CPU) is resolved once recording runs (resolve_run_config).
+        self.run = runtime.declare_run_parameters(self, sections=())
         self.params = runtime.declare_node_parameters(self, NODE_PARAMETERS)
         runtime.warn_undeclared(self)
         wanted = [t for t in self.params['topics'] if t]
@@ -94,22 +111,76 @@ class RecorderNode(Node):
                             pathlib.Path(self.params['out_dir']) / 'bag')
         path = bag_writer.free_path(base)
         start = recording_start(self.params['out_dir'], path != base)
-        from raed_ros.nodes.record_run import bag_custom_data
         base.parent.mkdir(parents=True, exist_ok=True)
-        self.bag = bag_writer.BagWriter(path, self.params['storage'], bag_custom_data(
-            self.run, start, source='recorder_node', namespace=self.get_namespace()),
-            flush_s=self.params['flush_s'])
+        self.bag = bag_writer.BagWriter(path, self.params['storage'], bag_writer.run_identity(
+            '', self.run.seed, recording_start=start, source='recorder_node',
+            namespace=self.get_namespace()), flush_s=self.params['flush_s'])
+        self.run_config_resolved = False
+        # The run config's sections import torch: on a thread, while recording goes on.
+        self._imports = threading.Thread(target=_import_run_sections, daemon=True)
+        self._imports.start()
         self.types = {}
         self.subscriptions_ = []
-        for topic, (msgtype, profile) in recorded.items():
-            name = self.resolve_topic_name(topic)
-            self.types[name] = (msgtype, profile)
-            self.subscriptions_.append(self.create_subscription(
-                message_class(msgtype), topic, self._callback(name),
-                SUBSCRIPTION_QOS[profile], raw=True))
+        self.recorded = recorded
+        for topic in recorded:
+            if topic != topics.CONTROLLER_TARGETS:
+                self._subscribe(topic)
         self.received = 0
         self.get_logger().info(f'recording {len(recorded)} topic(s) into {path} '
                                f'({self.params["storage"]}, recording {start})')
+
+    def _subscribe(self, topic):
+        msgtype, profile = self.recorded[topic]
+        name = self.resolve_topic_name(topic)
+        self.types[name] = (msgtype, profile)
+        self.subscriptions_.append(self.create_subscription(
+            message_class(msgtype), topic, self._callback(name), SUBSCRIPTION_QOS[profile],
+            raw=True))
+
+    def subscribe_commands(self, executor, stop):
+        """
+        Subscribe to the commands once every other recorded topic has its publishers.
+
+        The AURORA node sends no batch before every expected subscriber of
+        ``controller_targets`` is there (``raed cell --record`` counts this
+        recorder), so nothing a batch causes is published before this
+        recorder listens to it: a volatile topic matched late would lose its
+        first messages. Topics still without a publisher after
+        ``match_wait_s`` are logged and the commands subscribed anyway.
+        """
+        def matched():
+            return all(s.get_publisher_count() > 0 for s in self.subscriptions_)
+        if not runtime.spin_until(executor, matched, stop, self.params['match_wait_s'],
+                                  self.subscriptions_) and not stop:
+            lonely = [s.topic_name for s in self.subscriptions_ if not s.get_publisher_count()]
+            self.get_logger().warning(f'no publisher yet on {lonely} after '
+                                      f'{self.params["match_wait_s"]} s; recording anyway')
+        if topics.CONTROLLER_TARGETS in self.recorded:
+            self._subscribe(topics.CONTROLLER_TARGETS)
+
+    def resolve_run_config(self):
+        """
+        Put the whole resolved run config into the bag's custom data.
+
+        A helper node in this process reads the same parameters (params file,
+        ``-p``) with the AURORA node's own rules, so the bag holds the config
+        the run used. Done once the subscriptions are up and torch imported on
+        a thread, so the graph (which waits for this recorder) does not wait
+        for torch, and messages are taken (and stamped) as they arrive.
+        """
+        from raed_ros import config as config_io
+        helper = rclpy.create_node('recorder_node_config', context=self.context,
+                                   namespace=self.get_namespace())
+        self.run_config_resolved = True
+        try:
+            resolved = runtime.declare_run_parameters(helper)
+        except ValueError as error:
+            self.get_logger().error(f'run config: {error}; the bag will not hold it')
+            return
+        finally:
+            helper.destroy_node()
+        self.bag.update_custom_data({'raed_ros.config': config_io.parameter_file(
+            resolved.to_parameters())})
 
     def _callback(self, name):
         def record(data):
@@ -129,6 +200,9 @@ class RecorderNode(Node):
     def close(self):
         """Take what is still queued and complete the bag."""
         runtime.drain(self.subscriptions_)
+        if not self.run_config_resolved:
+            self._imports.join(timeout=IMPORT_WAIT_S)
+            self.resolve_run_config()
         self.bag.close()
         self.get_logger().info(f'bag closed: {self.received} message(s), '
                                + ', '.join(f'{t} {n}' for t, n in self.bag.counts.items()))
@@ -141,11 +215,15 @@ def main(args=None):
         node = RecorderNode()
     except ValueError as error:
         print(f'recorder_node: {error}', file=sys.stderr)
+        rclpy.shutdown()
         return 2
     executor.add_node(node)
     try:
+        node.subscribe_commands(executor, stop)
         while not stop:
             runtime.spin_slice(executor, node.subscriptions_, timeout_s=runtime.SERVE_SLICE_S)
+            if not node.run_config_resolved and not node._imports.is_alive():
+                node.resolve_run_config()
             node.bag.maybe_flush()
         node.close()
     finally:
