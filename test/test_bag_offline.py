@@ -57,12 +57,27 @@ def test_an_in_process_recording_analyses_to_its_metrics_without_rclpy(recorded_
                      'diversity_as_happened'):
             assert ours[name] == theirs[name], name       # the same text: every digit
     assert [int(r['episodes']) for r in rows] == [12, 12, 12]
+    with open(tmp_path / 'episodes.csv', newline='') as stream:
+        episodes = list(csv.DictReader(stream))
+    assert [int(e['episode_id']) for e in episodes] == list(range(36))
+    assert summary['verdict_mismatches'] == 0
+    assert all(e['verdict'] == e['applied'] in ('none', 'force') for e in episodes)
+    assert sum(int(e['kept']) for e in episodes) == summary['collection_size']
     names = {pathlib_name(p) for p in summary['figures']}
     assert names == {'metrics.png', 'object_positions.png', 'bd_space.png', 'predictions.png'}
     (retrained,) = summary['retrain']
     assert retrained['method'] == 'ae' and retrained['members'] == summary['collection_size']
     bds = np.load(tmp_path / 'retrain_ae_bds.npy')
     assert bds.shape == (summary['collection_size'], 2) and np.isfinite(bds).all()
+
+
+def test_a_late_or_restarted_recorder_says_so(tmp_path):
+    from raed_ros.nodes.recorder_node import recording_start
+    assert recording_start(tmp_path, restarted=False) == 'start'
+    assert recording_start(tmp_path, restarted=True) == 'restart: an earlier bag exists'
+    (tmp_path / 'metrics.csv').write_text('iteration,collection_size\n1,16\n2,21\n')
+    assert recording_start(tmp_path, restarted=True) == \
+        'late: the run directory already had 2 iteration(s)'
 
 
 def pathlib_name(path):

@@ -201,6 +201,36 @@ def rebuild(episodes, run_config, progress=None):
     return rows, search, warnings, recorder
 
 
+def _kind(value, known):
+    if not known:
+        return ''
+    return 'none' if value is None else str(value.get('kind', '?'))
+
+
+def episode_rows(episodes, search, batch_size):
+    """
+    Return one row per recorded episode: what was commanded, drawn, applied and kept.
+
+    ``verdict`` is what the distraction node drew, ``applied`` what the
+    simulator reports it ran with (they must agree), ``moved`` whether an
+    object of interest moved as it happened, ``kept`` whether the episode is
+    in the final collection.
+    """
+    kept = {int(i) for i in search.collection['episode_ids']} if len(search.collection) \
+        else set()
+    rows = []
+    for episode_id in sorted(episodes.commands):
+        truth = episodes.truths.get(episode_id)
+        rows.append({
+            'episode_id': episode_id, 'iteration': episode_id // batch_size + 1,
+            'observation': int(episode_id in episodes.observations),
+            'verdict': _kind(episodes.verdicts.get(episode_id), episode_id in episodes.verdicts),
+            'applied': _kind(episodes.applied.get(episode_id), episode_id in episodes.applied),
+            'moved': '' if truth is None else int(bool(truth[1].any())),
+            'kept': int(episode_id in kept)})
+    return rows
+
+
 def write_rows(path, rows):
     """Write ``rows`` (dicts with the same keys) as a CSV file."""
     with open(path, 'w', newline='') as stream:

@@ -3,7 +3,8 @@
 
 Reads the bag(s) of a run (``raed cell --record`` / ``raed run --record``)
 with rosbags only, rebuilds every iteration (:mod:`raed_ros.bag.analysis`),
-writes ``analysis.csv``, ``analysis.json`` and the figures into ``--out``
+writes ``analysis.csv`` (per iteration), ``episodes.csv`` (per episode),
+``analysis.json`` and the figures into ``--out``
 (default ``RUN_DIR/analysis``) and, when the run's ``metrics.csv`` is
 there, checks the recomputed metrics against it (exit status 3 on a
 difference). ``--retrain METHOD`` trains that representation on the final
@@ -137,9 +138,16 @@ def analyze(path, out=None, retrain_methods=(), figures_on=True, log=print):
     if not rows:
         raise analysis.AnalysisError(f'{path}: the bag covers no complete iteration')
     analysis.write_rows(out / 'analysis.csv', rows)
+    per_episode = analysis.episode_rows(episodes, search, config.aurora.batch_size)
+    analysis.write_rows(out / 'episodes.csv', per_episode)
+    mismatches = sum(1 for r in per_episode if r['verdict'] and r['applied']
+                     and r['verdict'] != r['applied'])
+    if mismatches:
+        warnings.append(f'{mismatches} episode(s) ran with another distraction than drawn')
     summary = {'bags': [str(b.path) for b in bags], 'iterations': rows[-1]['iteration'],
                'collection_size': rows[-1]['collection_size'],
                'messages': dict(episodes.counts), 'warnings': warnings,
+               'episodes': len(per_episode), 'verdict_mismatches': mismatches,
                'metrics': {k: analysis.finite(v) for k, v in rows[-1].items()
                            if k.startswith(('diversity', 'no_move'))}}
     status = 0
