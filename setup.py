@@ -35,6 +35,7 @@ setup(
             'aurora_node = raed_ros.nodes.aurora_node:main',
             'live_cell_node = raed_ros.nodes.live_cell_node:main',
             'episode_bridge_node = raed_ros.nodes.episode_bridge_node:main',
+            'recorder_node = raed_ros.nodes.recorder_node:main',
         ],
     },
 )

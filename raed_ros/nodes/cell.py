@@ -9,10 +9,13 @@ files as ``raed run``.
 """
 
 import pathlib
+import sys
 
 from raed_ros import run_config
 from raed_ros.nodes import launcher
 import yaml
+
+RECORDER_NODE = 'recorder_node'
 
 
 def add_arguments(parser):
@@ -35,6 +38,8 @@ def add_arguments(parser):
                         help='with --real-stand-in: how the bridge drives the arm')
     parser.add_argument('--real-time-factor', type=float, default=1.0,
                         help='with --real-stand-in: sim seconds per wall second (0 = max)')
+    parser.add_argument('--record', nargs='?', const='mcap', choices=('mcap', 'sqlite3'),
+                        help='also start recorder_node: the graph topics into OUT/bag')
 
 
 def parse_overrides(pairs):
@@ -49,24 +54,37 @@ def parse_overrides(pairs):
 
 
 def graph_commands(config_path, out_dir, resume=False, overrides=None, namespace='',
-                   executables=None, distraction_node=True, node_parameters=None):
+                   executables=None, distraction_node=True, node_parameters=None,
+                   record=None):
     """
     Return ``{node: argv}`` for the graph.
 
     ``executables`` maps node name -> program (as ``ros2 run`` resolves it);
     by default each node runs as ``python -m raed_ros.nodes.<node>``.
     ``node_parameters`` maps node name -> extra parameters for that node.
+    ``record`` (``mcap`` / ``sqlite3``) adds recorder_node, writing ``out_dir/bag``;
+    aurora_node then also waits for it before the first batch.
     """
     nodes = [n for n in launcher.NODES if distraction_node or n != 'distraction_node']
+    if record:
+        nodes.insert(0, RECORDER_NODE)
     extra = {name: {} for name in nodes}
     extra['aurora_node'].update({'out_dir': str(pathlib.Path(out_dir).resolve()),
                                  'resume': bool(resume),
-                                 'expected_command_subscribers': 2 if distraction_node else 1})
+                                 'expected_command_subscribers': (2 if distraction_node else 1)
+                                 + (1 if record else 0)})
+    if record:
+        extra[RECORDER_NODE].update({'out_dir': str(pathlib.Path(out_dir).resolve()),
+                                     'storage': record})
+        if not distraction_node:   # nobody publishes the verdicts
+            from raed_ros.bag.graph import DEFAULT_TOPICS
+            extra[RECORDER_NODE]['topics'] = [t for t in DEFAULT_TOPICS if t != 'distractions']
     for name, values in (node_parameters or {}).items():
         extra[name].update(values)
     commands = {}
     for name in nodes:
-        program = [executables[name]] if executables else launcher.module_command(name)
+        program = [executables[name]] if executables and name in executables else \
+            launcher.module_command(name)
         parameters = dict(overrides or {})
         parameters.update(extra[name])
         commands[name] = program + launcher.node_arguments(config_path, parameters, namespace)
@@ -128,11 +146,16 @@ def main(args):
           f'{resolved.stochasticity}, seed {resolved.seed} -> {out_dir}', flush=True)
     config_path = args.config and str(pathlib.Path(args.config).resolve())
     if getattr(args, 'real_stand_in', False):
+        if getattr(args, 'record', None):
+            print('raed cell: error: --record is not available with --real-stand-in yet',
+                  file=sys.stderr)
+            return 2
         commands = stand_in_commands(config_path, out_dir, args.resume, overrides,
                                      args.namespace, args.arm_interface, args.real_time_factor)
     else:
         commands = graph_commands(config_path, out_dir, args.resume, overrides, args.namespace,
-                                  distraction_node=not args.no_distraction_node)
+                                  distraction_node=not args.no_distraction_node,
+                                  record=getattr(args, 'record', None))
     stop = StopFlag().install()
     with launcher.ProcessGraph(commands) as graph:
         graph.hurry = stop.repeated
