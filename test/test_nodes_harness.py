@@ -164,7 +164,6 @@ def test_children_are_killed_even_when_they_ignore_signals(ros_world, monkeypatc
                 'print("up", flush=True)\n'
                 'time.sleep(600)\n']
     monkeypatch.setattr(launcher, 'MAIN_GRACE_S', 0.5)
-    monkeypatch.setattr(launcher, 'SIGINT_GRACE_S', 0.5)
     monkeypatch.setattr(launcher, 'SIGTERM_GRACE_S', 0.5)
     graph = ros_world.launch({'aurora_node': stubborn})
     ros_world.spin_until(lambda: ros_world.log_contains('up'), 30, 'the child to start')

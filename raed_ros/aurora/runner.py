@@ -15,23 +15,27 @@ Another driver (the ROS ``aurora_node``) does the same with its own
         run_iteration(search, recorder, evaluate)   # evaluate(batch) -> (observations, truths)
     summary = recorder.finish(search); recorder.close()
 
-Stopping: SIGINT / SIGTERM during simulation abandon the batch at once (it is
-part of the checkpointed state and is re-run on resume, with identical
-outcomes); during training or adding they take effect when that step ends.
-Either way a checkpoint is written before the run returns. A run killed with
-SIGKILL resumes from its latest periodic checkpoint and, every draw being
-seeded, ends with exactly the collection of an uninterrupted run.
+Stopping: SIGINT / SIGTERM take effect at once in every phase. During the
+simulation the batch is abandoned (it is part of the checkpointed state and is
+re-run on resume, with identical outcomes). During a training or the metrics'
+distraction-free re-evaluation the iteration is abandoned: the search is put
+back as it was before the results were told (a snapshot taken then), so resume
+re-runs the batch and redoes the training from the same weights, optimiser and
+RNG states. Either way a checkpoint is written before the run returns. A run
+killed with SIGKILL resumes from its latest periodic checkpoint and, every
+draw being seeded, ends with exactly the collection of an uninterrupted run.
 """
 
 import contextlib
 import signal
+import sys
 import threading
 import time
 
 from raed_ros.aurora import checkpoint
 from raed_ros.aurora.recorder import (CHECKPOINT_FORMAT, RunRecorder,
                                       simulator_clean_evaluator)
-from raed_ros.aurora.search import Aurora
+from raed_ros.aurora.search import Aurora, is_training_iteration
 
 BUDGET_KEY = 'aurora.iterations'
 __all__ = ['RunRecorder', 'run_inprocess', 'run_iteration', 'evaluate_batch', 'Interrupted',
@@ -48,17 +52,31 @@ class Interrupted(Exception):
 
 
 class _StopFlag:
-    """Turn SIGINT / SIGTERM into a stop request, immediate while simulating."""
+    """Turn SIGINT / SIGTERM into a stop request, raised at once inside :meth:`interruptible`."""
 
     def __init__(self):
         self.signum = None
-        self.simulating = False
+        self._raising = None
 
     def __call__(self, signum, frame):
         self.signum = signum
-        if self.simulating:
-            self.simulating = False
-            raise Interrupted(signum)
+        raising, self._raising = self._raising, None
+        if raising is not None:
+            raise raising(signum)
+
+    def __bool__(self):
+        return self.signum is not None
+
+    @contextlib.contextmanager
+    def interruptible(self, exception):
+        """Within the block a signal raises ``exception(signum)``; one before it, on entry."""
+        if self.signum is not None:
+            raise exception(self.signum)
+        self._raising = exception
+        try:
+            yield
+        finally:
+            self._raising = None
 
 
 @contextlib.contextmanager
@@ -85,27 +103,59 @@ def evaluate_batch(simulator, run_config, batch):
             [episode.ground_truth for episode in episodes])
 
 
+def _long_step(search, recorder, batch):
+    """Return True when telling ``batch`` trains or recording it re-evaluates (minutes)."""
+    config = search.config
+    return (is_training_iteration(batch.iteration, config)
+            or batch.iteration >= search.iterations
+            or batch.iteration % recorder.config.metrics_every == 0)
+
+
+def _restore(search, recorder, snapshot):
+    """Put ``search`` (the object the caller holds) and the recorder back to ``snapshot``."""
+    state, last_metrics = snapshot
+    config = search.config
+    vars(search).update(vars(Aurora.from_state_dict(state)))
+    search.config = config
+    recorder.last_metrics = last_metrics
+
+
 def run_iteration(search, recorder, evaluate, stop=None):
     """
     Do one AURORA iteration; return the tell report.
 
     ``evaluate(batch) -> (observations, ground_truths)`` runs the episodes (on
-    a Simulator in-process; through topics in the ROS node).
+    a Simulator in-process; through topics in the ROS node). ``stop``, a flag
+    with ``interruptible(exception)`` (:class:`_StopFlag`, the nodes'
+    ``runtime.StopFlag``), makes a training stop at a signal
+    (:class:`Interrupted`). Then, or when the metrics' re-evaluation raises
+    (its evaluator's way to stop), the search is put back to its state before
+    the results were told (the batch pending), so the caller's checkpoint
+    makes resume redo the iteration exactly.
     """
     tick = time.perf_counter()
     batch = search.ask()
     ask_s = time.perf_counter() - tick
     tick = time.perf_counter()
-    if stop is not None:
-        stop.simulating = True
-    try:
-        observations, ground_truths = evaluate(batch)
-    finally:
-        if stop is not None:
-            stop.simulating = False
+    observations, ground_truths = evaluate(batch)
     sim_s = time.perf_counter() - tick
-    report = search.tell(batch.episode_ids, observations, ground_truths)
-    recorder.record(search, report, sim_s, ask_s)
+    snapshot = None
+    if stop is not None and _long_step(search, recorder, batch):
+        snapshot = (search.state_dict(), dict(recorder.last_metrics))
+    if is_training_iteration(batch.iteration, search.config) and recorder.progress:
+        print(f'iteration {batch.iteration}: training on the collection', file=sys.stderr,
+              flush=True)
+    try:
+        # The training inside tell cannot poll a flag: a signal raises in it.
+        # The re-evaluation inside record stops the way its evaluator does.
+        with stop.interruptible(Interrupted) if snapshot else contextlib.nullcontext():
+            report = search.tell(batch.episode_ids, observations, ground_truths)
+        recorder.record(search, report, sim_s, ask_s)
+    except BaseException:
+        # A stop (or a failure) half-way: what tell and record changed is undone.
+        if snapshot is not None:
+            _restore(search, recorder, snapshot)
+        raise
     if recorder.should_checkpoint(search):
         recorder.checkpoint(search)
     return report
@@ -119,6 +169,9 @@ def start_or_resume(run_config, recorder, resume):
     the same parameters as its checkpoint except ``aurora.iterations``.
     """
     path = recorder.path('checkpoint')
+    if resume and not path.is_file() and not recorder.path('summary').is_file():
+        print(f'{recorder.out_dir}: no checkpoint to resume from; starting a new run',
+              file=sys.stderr, flush=True)
     if resume and path.is_file():
         state = checkpoint.load(path)
         if state.get('format') != CHECKPOINT_FORMAT:
@@ -160,17 +213,25 @@ def run_inprocess(run_config, out_dir, resume=False, progress=True):
     stop = _StopFlag()
     with Simulator(run_config.scenario, config=run_config.cell) as simulator, \
             _signals_to(stop):
-        recorder.clean_evaluator = simulator_clean_evaluator(simulator)
+        clean_evaluate = simulator_clean_evaluator(simulator)
+
+        def evaluate_clean(controllers):
+            with stop.interruptible(Interrupted):
+                return clean_evaluate(controllers)
+
+        recorder.clean_evaluator = evaluate_clean
 
         def evaluate(batch):
-            return evaluate_batch(simulator, run_config, batch)
+            with stop.interruptible(Interrupted):
+                return evaluate_batch(simulator, run_config, batch)
 
         try:
             while not search.done:
                 run_iteration(search, recorder, evaluate, stop)
-                if stop.signum is not None:
+                if stop:
                     raise Interrupted(stop.signum)
+            with stop.interruptible(Interrupted):
+                return recorder.finish(search)
         except Interrupted:
             recorder.checkpoint(search)
             raise
-        return recorder.finish(search)

@@ -7,6 +7,7 @@ decides which process runs which episode. ``workers`` 0 or 1 runs in this
 process with no pool.
 """
 
+import contextlib
 import multiprocessing
 import os
 import time
@@ -14,6 +15,7 @@ import weakref
 
 import numpy as np
 
+from raed_ros import lifeline
 from raed_ros.cell import native
 from raed_ros.cell.config import CellConfig
 from raed_ros.cell.distraction import validate_distraction
@@ -24,6 +26,11 @@ from raed_ros.cell.scenarios import scenario_spec, validate_controllers
 # struck puck costs more than an untouched one), few enough to keep the
 # per-chunk messaging negligible.
 CHUNKS_PER_WORKER = 4
+# The resource tracker a spawn pool starts warns about "leaked semaphore
+# objects" when the pool's owner was killed; it then unlinks them, as it
+# should, so the warning says nothing a user can act on (the owner's death
+# is reported by whoever started it) and is filtered out.
+TRACKER_WARNING = 'ignore:resource_tracker:UserWarning:multiprocessing.resource_tracker'
 
 
 def usable_cores():
@@ -63,6 +70,35 @@ def run_chunk(scenario, config, controllers, distractions):
 
 def _run_chunk_args(args):
     return run_chunk(*args)
+
+
+@contextlib.contextmanager
+def _quiet_resource_tracker():
+    """Start the processes of a pool (its resource tracker among them) with TRACKER_WARNING."""
+    previous = os.environ.get('PYTHONWARNINGS')
+    os.environ['PYTHONWARNINGS'] = ','.join(filter(None, (previous, TRACKER_WARNING)))
+    try:
+        yield
+    finally:
+        if previous is None:
+            os.environ.pop('PYTHONWARNINGS', None)
+        else:
+            os.environ['PYTHONWARNINGS'] = previous
+
+
+def _start_pool(workers):
+    """
+    Start ``workers`` spawn processes that exit quietly when this process goes.
+
+    spawn, not fork: the caller may hold torch / ROS threads that a forked
+    child would inherit in a locked state. Each worker dies with this process
+    (:func:`raed_ros.lifeline.quiet_pool_worker`), so a killed node or run
+    leaves no worker behind and no traceback.
+    """
+    context = multiprocessing.get_context('spawn')
+    with _quiet_resource_tracker():
+        return context.Pool(workers, initializer=lifeline.quiet_pool_worker,
+                            initargs=(os.getpid(),))
 
 
 def _shutdown(pool):
@@ -130,10 +166,7 @@ class Simulator:
         if self.config.native_stepping:
             native.load()   # build the compiled loop once, here, not in every worker
         if workers > 1:
-            # spawn, not fork: the caller may hold torch / ROS threads that a
-            # forked child would inherit in a locked state.
-            context = multiprocessing.get_context('spawn')
-            self._pool = context.Pool(workers)
+            self._pool = _start_pool(workers)
             self._finalizer = weakref.finalize(self, _shutdown, self._pool)
 
     def evaluate(self, controllers, distractions=None):

@@ -15,11 +15,15 @@ import signal
 import subprocess
 import time
 
+from raed_ros import lifeline
 from raed_ros.experiment.progress import format_duration, ProgressBar
 
 POLL_S = 0.5
-# After SIGTERM a run writes its checkpoint; give it this long before SIGKILL.
-STOP_GRACE_S = 60.0
+# After SIGTERM a run abandons the step it is in (a batch, a training, the
+# metrics' re-evaluation: redone on resume) and writes its checkpoint; give it
+# this long before SIGKILL, so a stopped sweep is gone within 10 s. Killed,
+# a run resumes from its latest periodic checkpoint instead.
+STOP_GRACE_S = 8.0
 
 
 @dataclasses.dataclass
@@ -121,7 +125,8 @@ def run_tasks(tasks, parallel, progress=None, done_runs=0, done_iterations=0,
                 task = pending.pop(0)
                 task.log_path.parent.mkdir(parents=True, exist_ok=True)
                 log = open(task.log_path, 'ab')
-                env = dict(os.environ, **(task.env or {}))
+                # The run dies with the sweep, even one killed by SIGKILL.
+                env = dict(os.environ, **lifeline.child_environment(), **(task.env or {}))
                 cores = free_groups.pop(0) if free_groups is not None else None
                 # A new session: a terminal's Ctrl-C reaches the sweep only, which then
                 # stops each child in order instead of all of them at once.

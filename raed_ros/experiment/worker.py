@@ -20,6 +20,11 @@ def main(argv=None):
     # afresh when there is no checkpoint, so a run killed before its first one restarts.
     parser.add_argument('--resume', action='store_true', help='continue from checkpoint.pt')
     args = parser.parse_args(argv)
+    # SIGTERM when the sweep dies: this run checkpoints and stops with it.
+    from raed_ros import lifeline
+    parent = lifeline.expected_parent()
+    if parent is not None:
+        lifeline.die_with_parent(parent)
 
     import torch
     torch.set_num_threads(max(1, args.threads))

@@ -7,10 +7,11 @@ the controller targets, gathers the observations and ground truth by stamp
 trains on schedule) and records the iteration with the run recorder, so the
 run directory is the one ``raed run`` leaves. It publishes the collection's
 BDs (PointCloud2) and the run metrics (DiagnosticArray) after every iteration.
-SIGINT / SIGTERM: it stops between messages, writes a checkpoint and exits 0;
-``resume: true`` continues from it. A stop during the metrics' distraction-free
-re-evaluation abandons that re-evaluation (the iteration's metrics row is not
-written) rather than wait for a simulator that may never answer.
+SIGINT / SIGTERM: it stops between messages, or in the middle of a training,
+writes a checkpoint and exits 0; ``resume: true`` continues from it. A stop
+during a training or the metrics' distraction-free re-evaluation abandons the
+iteration (its batch is re-run on resume) rather than finish a training of
+minutes or wait for a simulator that may never answer.
 """
 
 import sys
@@ -90,7 +91,7 @@ def graph_evaluator(client, stop):
 
 def drive(node, recorder, search, stop):
     """Run iterations until the budget is spent or a stop is requested; return status."""
-    from raed_ros.aurora.runner import run_iteration
+    from raed_ros.aurora.runner import Interrupted, run_iteration
     logger = node.get_logger()
     if not node.client.wait_for_graph():
         if stop:
@@ -103,8 +104,10 @@ def drive(node, recorder, search, stop):
     evaluate = graph_evaluator(node.client, stop)
     while not search.done and not stop:
         try:
-            report = run_iteration(search, recorder, evaluate)
-        except (_Stopped, episode_client.StopRequested):
+            # A stop in a training or a re-evaluation leaves the search as it
+            # was before the batch's results were told; resume redoes it.
+            report = run_iteration(search, recorder, evaluate, stop)
+        except (_Stopped, episode_client.StopRequested, Interrupted):
             break
         log_report(logger, report)
         node.publish_state(search, report, recorder.last_metrics)

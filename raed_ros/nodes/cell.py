@@ -10,6 +10,7 @@ files as ``raed run``.
 
 import pathlib
 
+from raed_ros import lifeline
 from raed_ros import run_config
 from raed_ros.nodes import launcher
 import yaml
@@ -68,6 +69,11 @@ def graph_commands(config_path, out_dir, resume=False, overrides=None, namespace
 def main(args):
     """Run the graph to completion; return aurora_node's exit status."""
     from raed_ros.nodes.runtime import StopFlag
+    # Started by a sweep or a test: stop (and stop the graph) when it dies.
+    parent = lifeline.expected_parent()
+    stop = StopFlag(parent).install()
+    if parent is not None:
+        lifeline.die_with_parent(parent)
     try:
         overrides = parse_overrides(args.set)
         resolved = run_config.load(args.config, overrides)
@@ -81,12 +87,15 @@ def main(args):
     commands = graph_commands(args.config and str(pathlib.Path(args.config).resolve()),
                               out_dir, args.resume, overrides, args.namespace,
                               distraction_node=not args.no_distraction_node)
-    stop = StopFlag().install()
     with launcher.ProcessGraph(commands) as graph:
         graph.hurry = stop.repeated
         status = graph.wait(args.timeout, stop=lambda: bool(stop))
         if status == 130:
-            print('raed cell: stopping; aurora_node writes its checkpoint after the step it '
-                  'is in (Ctrl-C again to kill now)', flush=True)
+            print('raed cell: stopping; aurora_node writes its checkpoint (Ctrl-C again to '
+                  'kill now)', flush=True)
+    if status is not None and status < 0:
+        # The main node died of a signal: say which, and exit as a shell would.
+        print(f'raed cell: {launcher.describe_exit(launcher.MAIN_NODE, status)}', flush=True)
+        status = 128 - status
     print(f'raed cell: finished with status {status}; run directory {out_dir}', flush=True)
     return status

@@ -5,7 +5,10 @@ There is no launch_ros here, so ``raed cell``, the benchmark and the tests use
 :class:`ProcessGraph`: each node is a child process in its own process group
 (a terminal's Ctrl-C reaches only us, and we stop the children in order),
 its output streamed line by line with the node's name in front. Stopping
-sends SIGINT (the AURORA node checkpoints), then SIGTERM, then SIGKILL.
+sends SIGINT (the AURORA node checkpoints), then SIGTERM, then SIGKILL, all
+within ``STOP_DEADLINE_S``. The children die with us even when we are killed
+(:mod:`raed_ros.lifeline`: each node asks the kernel for SIGTERM when we go
+and watches us between messages).
 
 The peers of the main node (simulator, distraction) run at a lower CPU
 priority (``PEER_NICENESS``). They start together with the AURORA node, and
@@ -24,14 +27,20 @@ import sys
 import threading
 import time
 
+from raed_ros import lifeline
+
 NODES = ('simulator_node', 'distraction_node', 'aurora_node')
 MAIN_NODE = 'aurora_node'
-# Grace periods of the stop sequence, seconds. The main node finishes the step
-# it is in before it checkpoints, and a training step can take minutes, so it
-# gets a long grace; a second stop request (hurry) cuts every grace short.
-SIGINT_GRACE_S = 20.0
-MAIN_GRACE_S = 900.0
-SIGTERM_GRACE_S = 5.0
+# Grace periods of the stop sequence, seconds. SIGINT reaches every node at
+# once: the main node abandons the step it is in (a batch out, a training, a
+# re-evaluation: redone on resume) and writes its checkpoint, the others just
+# stop. What still runs after MAIN_GRACE_S gets SIGTERM, then SIGKILL, so a
+# stop takes at most STOP_DEADLINE_S; a second stop request (hurry) cuts every
+# grace short.
+MAIN_GRACE_S = 7.0
+SIGTERM_GRACE_S = 1.5
+KILL_WAIT_S = 1.0
+STOP_DEADLINE_S = MAIN_GRACE_S + SIGTERM_GRACE_S + KILL_WAIT_S
 # Niceness added to the peers of the main node (0: same priority as the main node).
 PEER_NICENESS = 10
 # How often wait() looks at the peers and the stop request.
@@ -62,8 +71,19 @@ def child_environment(extra=None):
     env = dict(os.environ)
     env['PYTHONUNBUFFERED'] = '1'
     env['RCUTILS_LOGGING_BUFFERED_STREAM'] = '0'
+    env.update(lifeline.child_environment())
     env.update(extra or {})
     return env
+
+
+def describe_exit(name, returncode):
+    """Return how a child ended, in words: ``aurora_node was killed by SIGKILL``."""
+    if returncode is not None and returncode < 0:
+        try:
+            return f'{name} was killed by {signal.Signals(-returncode).name}'
+        except ValueError:
+            return f'{name} was killed by signal {-returncode}'
+    return f'{name} exited with status {returncode}'
 
 
 def _lower_priority(pid, niceness):
@@ -128,7 +148,7 @@ class ProcessGraph:
                 pass
             for name, process in self.processes.items():
                 if name != self.main and process.poll() is not None:
-                    self.sink(f'[raed cell] {name} exited with {process.returncode}; '
+                    self.sink(f'[raed cell] {describe_exit(name, process.returncode)}; '
                               'stopping the graph')
                     return 1
             if stop is not None and stop():
@@ -141,17 +161,16 @@ class ProcessGraph:
         """
         Stop every child still running: SIGINT, SIGTERM, then SIGKILL.
 
-        The main node is stopped first and given ``MAIN_GRACE_S`` to write its
-        checkpoint; ``hurry()`` returning True (say, a second Ctrl-C) skips
-        the remaining grace periods.
+        Every node gets SIGINT at once (the main node first) and
+        ``MAIN_GRACE_S`` to exit, the main node writing its checkpoint;
+        ``hurry()`` returning True (say, a second Ctrl-C) skips the remaining
+        grace periods.
         """
         hurry = hurry or (lambda: False)
-        peers = [n for n in self.processes if n != self.main]
-        main = [self.main] if self.main in self.processes else []
-        stages = [(main, signal.SIGINT, MAIN_GRACE_S),
-                  (peers, signal.SIGINT, SIGINT_GRACE_S),
-                  (main + peers, signal.SIGTERM, SIGTERM_GRACE_S),
-                  (main + peers, signal.SIGKILL, 5.0)]
+        names = sorted(self.processes, key=lambda name: name != self.main)
+        stages = [(names, signal.SIGINT, MAIN_GRACE_S),
+                  (names, signal.SIGTERM, SIGTERM_GRACE_S),
+                  (names, signal.SIGKILL, KILL_WAIT_S)]
         for names, signum, grace in stages:
             alive = [self.processes[n] for n in names if self.processes[n].poll() is None]
             for process in alive:
@@ -166,7 +185,7 @@ class ProcessGraph:
                 time.sleep(0.05)
         for process in self.processes.values():
             try:
-                process.wait(timeout=5.0)
+                process.wait(timeout=KILL_WAIT_S)
             except subprocess.TimeoutExpired:
                 pass
         for thread in self._threads:

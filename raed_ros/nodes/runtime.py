@@ -7,12 +7,14 @@ before it exits. Every wait has a deadline; nothing blocks forever.
 """
 
 import array
+import contextlib
 import dataclasses
 import signal
 import threading
 import time
 
 from raed_ros import config as config_io
+from raed_ros import lifeline
 from raed_ros import run_config
 from raed_ros.nodes import middleware
 from rcl_interfaces.msg import ParameterDescriptor
@@ -41,12 +43,23 @@ RUN_SECTIONS = ('cell', 'training', 'aurora')
 
 
 class StopFlag:
-    """Set by SIGINT / SIGTERM; loops poll it between spin slices."""
+    """
+    Set by SIGINT / SIGTERM, or when the launcher that started us is gone.
 
-    def __init__(self):
+    Loops poll it between spin slices. Inside :meth:`interruptible` a signal
+    also raises, so a long computation (a training) stops at once instead of
+    at its end. ``parent_pid``: the process we must not outlive (the portable
+    fallback of :func:`raed_ros.lifeline.die_with_parent`), checked on every
+    poll.
+    """
+
+    def __init__(self, parent_pid=None):
         self._event = threading.Event()
         self.signal_name = None
+        self.signum = None
         self.count = 0
+        self.parent_pid = parent_pid
+        self._raise = None
 
     def install(self):
         """Route SIGINT and SIGTERM to this flag."""
@@ -55,9 +68,29 @@ class StopFlag:
         return self
 
     def _handle(self, signum, _frame):
+        self.signum = signum
         self.signal_name = signal.Signals(signum).name
         self.count += 1
         self._event.set()
+        raising, self._raise = self._raise, None
+        if raising is not None:
+            raise raising(signum)
+
+    @contextlib.contextmanager
+    def interruptible(self, exception):
+        """
+        Within the block a stop signal raises ``exception(signum)`` where the code is.
+
+        For code that cannot poll the flag (torch training); a stop that came
+        before the block raises on entry.
+        """
+        if self:
+            raise exception(self.signum or signal.SIGTERM)
+        self._raise = exception
+        try:
+            yield
+        finally:
+            self._raise = None
 
     def repeated(self):
         """Return True once a second signal arrived (the user insists)."""
@@ -68,15 +101,27 @@ class StopFlag:
         self._event.set()
 
     def __bool__(self):
-        """Return True once a stop was requested."""
+        """Return True once a stop was requested (or the launcher went)."""
+        if not self._event.is_set() and not lifeline.parent_alive(self.parent_pid):
+            self.signal_name = self.signal_name or 'parent exit'
+            self._event.set()
         return self._event.is_set()
 
 
 def start(args):
-    """Initialise rclpy with our signal handling; return ``(StopFlag, executor)``."""
+    """
+    Initialise rclpy with our signal handling; return ``(StopFlag, executor)``.
+
+    Started by a launcher (``raed cell``), the node gets SIGTERM from the
+    kernel when the launcher dies and also stops when it sees it gone.
+    """
+    parent = lifeline.expected_parent()
+    stop = StopFlag(parent).install()
+    if parent is not None:
+        lifeline.die_with_parent(parent, signal.SIGTERM)
     middleware.use_batch_profile()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    return StopFlag().install(), SingleThreadedExecutor()
+    return stop, SingleThreadedExecutor()
 
 
 def finish(node, executor):
