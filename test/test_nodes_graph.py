@@ -99,7 +99,14 @@ def test_colcon_installed_nodes_build_the_collection_of_raed_run(
 
 
 class Injector:
-    """Sends junk to the AURORA node for every episode it sees announced."""
+    """
+    Sends junk to the AURORA node for every episode it sees announced.
+
+    Its topics are volatile: junk published before the injector's publishers
+    have matched aurora_node's subscriptions is lost, so it injects only once
+    they have (its own observation subscription is one of the images'
+    matches), and keeps what it saw before for then.
+    """
 
     def __init__(self, world):
         self.node = world.node('junk_injector')
@@ -107,13 +114,21 @@ class Injector:
         self.truths = self.node.create_publisher(PointCloud2, topics.GROUND_TRUTH, qos.EPISODE)
         self.echoed = set()
         self.episodes = 0
+        self.backlog = []
         self.node.create_subscription(DiagnosticArray, topics.DISTRACTIONS, self.on_verdict,
                                       qos.EPISODE)
         self.node.create_subscription(Image, topics.OBSERVATION, self.on_image, qos.EPISODE)
 
+    def matched(self):
+        return (self.images.get_subscription_count() >= 2
+                and self.truths.get_subscription_count() >= 1)
+
     def on_verdict(self, msg):
-        for episode_id, _ in convert.message_to_distractions(msg, Distraction):
-            self.inject(episode_id)
+        self.backlog += [e for e, _ in convert.message_to_distractions(msg, Distraction)]
+        if self.matched():
+            for episode_id in self.backlog:
+                self.inject(episode_id)
+            self.backlog = []
 
     def inject(self, episode_id):
         self.episodes += 1
@@ -134,7 +149,7 @@ class Injector:
         # Echo each genuine observation once: the AURORA node gets a duplicate stamp.
         episode_id = convert.stamp_episode(msg.header.stamp)
         if msg.height == 40 and msg.encoding == '32FC1' and episode_id < 10 ** 6 \
-                and episode_id not in self.echoed:
+                and episode_id not in self.echoed and self.matched():
             self.echoed.add(episode_id)
             self.images.publish(msg)
 

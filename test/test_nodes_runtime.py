@@ -1,7 +1,6 @@
 """Node run-time helpers on a real rclpy context: draining queues."""
 
-import time
-
+from rclpy.duration import Duration
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 pytest_plugins = ['test_nodes_harness']   # the ros_world fixture
@@ -25,10 +24,10 @@ def test_drain_takes_topics_in_turn_so_a_burst_does_not_hold_back_another(ros_wo
         publishers['burst'].publish(String(data=f'b{index}'))
     for index in range(3):
         publishers['other'].publish(String(data=f'o{index}'))
-    taken, deadline = 0, time.monotonic() + 10
-    while taken == 0 and time.monotonic() < deadline:
-        time.sleep(0.2)                   # let all 43 arrive before draining
-        taken = runtime.drain([burst, other], round_size=8)
+    # Reliable: once every message is acknowledged, all 43 wait in the reader.
+    for publisher in publishers.values():
+        assert publisher.wait_for_all_acked(Duration(seconds=10))
+    taken = runtime.drain([burst, other], round_size=8)
     assert taken == 43 and sorted(order) == sorted([f'b{i}' for i in range(40)]
                                                    + ['o0', 'o1', 'o2'])
     assert order.index('o0') == 8         # after the first round of the burst
