@@ -142,3 +142,54 @@ def test_killed_then_stopped_run_resumes_to_the_same_collection(tmp_path, refere
     _assert_same_collection(tmp_path, reference)
     rows = _rows(tmp_path)
     assert [int(r['iteration']) for r in rows] == list(range(1, ITERATIONS + 1))
+
+
+# Every episode distracted, so the metrics need a distraction-free re-evaluation
+# (at iterations 2 and 4, after the training of iteration 2).
+REEVALUATED = {'scenario': 'air_hockey', 'method': 'raed', 'stochasticity': 1.0, 'seed': 2,
+               'aurora.iterations': 4, 'aurora.batch_size': 16,
+               'aurora.first_training_iteration': 2, 'aurora.training_frequency': 2,
+               'aurora.metrics_every': 2, 'aurora.figures': False, 'training.max_epochs': 2}
+
+
+def test_a_stop_in_the_clean_re_evaluation_is_redone_on_resume(tmp_path, monkeypatch):
+    from raed_ros import run_config
+    from raed_ros.aurora import runner
+    config = run_config.load(None, REEVALUATED)
+    runner.run_inprocess(config, tmp_path / 'reference', progress=False)
+    real = runner.simulator_clean_evaluator
+    signalled = []
+
+    def stopped_in_the_middle(simulator):
+        evaluate = real(simulator)
+
+        def evaluate_clean(controllers):
+            if not signalled:      # a real SIGTERM, while the re-evaluation runs
+                signalled.append(time.monotonic())
+                os.kill(os.getpid(), signal.SIGTERM)
+                time.sleep(30)
+            return evaluate(controllers)
+        return evaluate_clean
+
+    monkeypatch.setattr(runner, 'simulator_clean_evaluator', stopped_in_the_middle)
+    out = tmp_path / 'stopped'
+    with pytest.raises(runner.Interrupted, match='SIGTERM'):
+        runner.run_inprocess(config, out, progress=False)
+    assert time.monotonic() - signalled[0] < 10.0
+    # Iteration 2 (trained, then re-evaluated) was abandoned: no row, redone on resume.
+    assert [int(r['iteration']) for r in _rows(out)] == [1]
+    monkeypatch.setattr(runner, 'simulator_clean_evaluator', real)
+    runner.run_inprocess(config, out, resume=True, progress=False)
+    _assert_same_collection(out, tmp_path / 'reference')
+    assert [int(r['iteration']) for r in _rows(out)] == [1, 2, 3, 4]
+
+
+def test_resume_without_a_checkpoint_says_it_starts_a_new_run(tmp_path):
+    result = subprocess.run(RAED + ['--resume', str(tmp_path / 'empty'), '--scenario',
+                                    'air_hockey', '--method', 'ae', '--stochasticity', '0',
+                                    '--iterations', '1', '--quiet', '--set',
+                                    'aurora.batch_size=8'], env=_env(),
+                            capture_output=True, text=True, timeout=DEADLINE_S)
+    assert result.returncode == 0, result.stderr
+    lines = [line for line in result.stderr.splitlines() if 'no checkpoint' in line]
+    assert lines == [f'{tmp_path / "empty"}: no checkpoint to resume from; starting a new run']

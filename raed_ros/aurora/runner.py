@@ -36,6 +36,7 @@ from raed_ros.aurora import checkpoint
 from raed_ros.aurora.recorder import (CHECKPOINT_FORMAT, RunRecorder,
                                       simulator_clean_evaluator)
 from raed_ros.aurora.search import Aurora, is_training_iteration
+import torch
 
 BUDGET_KEY = 'aurora.iterations'
 __all__ = ['RunRecorder', 'run_inprocess', 'run_iteration', 'evaluate_batch', 'Interrupted',
@@ -111,6 +112,17 @@ def _long_step(search, recorder, batch):
             or batch.iteration % recorder.config.metrics_every == 0)
 
 
+def _unshared(value):
+    """Copy the tensors of a state (on the CPU a state_dict shares the live weights)."""
+    if isinstance(value, torch.Tensor):
+        return value.clone()
+    if isinstance(value, dict):
+        return {key: _unshared(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return type(value)(_unshared(item) for item in value)
+    return value
+
+
 def _restore(search, recorder, snapshot):
     """Put ``search`` (the object the caller holds) and the recorder back to ``snapshot``."""
     state, last_metrics = snapshot
@@ -141,7 +153,7 @@ def run_iteration(search, recorder, evaluate, stop=None):
     sim_s = time.perf_counter() - tick
     snapshot = None
     if stop is not None and _long_step(search, recorder, batch):
-        snapshot = (search.state_dict(), dict(recorder.last_metrics))
+        snapshot = (_unshared(search.state_dict()), dict(recorder.last_metrics))
     if is_training_iteration(batch.iteration, search.config) and recorder.progress:
         print(f'iteration {batch.iteration}: training on the collection', file=sys.stderr,
               flush=True)
