@@ -21,6 +21,8 @@ from raed_ros.nodes import convert, episode_client, qos, runtime, topics
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
+# The node name of the publisher of results (the nodes' default name).
+SIMULATOR_NODE = 'simulator_node'
 NODE_PARAMETERS = {
     'out_dir': 'runs/cell',                  # run directory (the files of `raed run`)
     'resume': False,                         # continue from out_dir/checkpoint.pt
@@ -60,6 +62,39 @@ class AuroraNode(Node):
                   'missing': len(report.missing), 'trained': report.trained}
         values.update(metrics or {})
         self.diagnostics.publish(convert.metrics_to_diagnostics(values, stamp))
+
+
+class PublisherWatch:
+    """
+    Warn once about each publisher of a result topic that is not a simulator node.
+
+    Any participant on the domain may publish results, and the first result
+    for an episode wins; rclpy does not say which publisher sent a message
+    (its message info has no publisher gid), so results cannot be filtered by
+    sender. This at least names every other publisher in the log. Node names
+    are chosen by the publisher itself: a hint, not an authentication (see
+    README "Security").
+    """
+
+    def __init__(self, node, subscriptions, expected=SIMULATOR_NODE):
+        """Watch the publishers of ``subscriptions`` (their resolved topics)."""
+        self.node = node
+        self.topics = [subscription.topic_name for subscription in subscriptions]
+        self.expected = expected
+        self.reported = set()
+
+    def check(self):
+        """Log each publisher not named ``expected`` that was not reported yet."""
+        for topic in self.topics:
+            for info in self.node.get_publishers_info_by_topic(topic):
+                key = (topic, bytes(info.endpoint_gid))
+                if info.node_name == self.expected or key in self.reported:
+                    continue
+                self.reported.add(key)
+                self.node.get_logger().warning(
+                    f'{topic} has a publisher that is not {self.expected}: '
+                    f'{info.node_namespace.rstrip("/")}/{info.node_name}; results are taken '
+                    'from any publisher on the domain (README "Security")')
 
 
 class _Stopped(Exception):
@@ -102,7 +137,9 @@ def drive(node, recorder, search, stop):
     logger.info(f'graph ready; starting after iteration {search.iteration} of '
                 f'{search.iterations}')
     evaluate = graph_evaluator(node.client, stop)
+    watch = PublisherWatch(node, node.client.subscriptions)
     while not search.done and not stop:
+        watch.check()
         try:
             # A stop in a training or a re-evaluation leaves the search as it
             # was before the batch's results were told; resume redoes it.
