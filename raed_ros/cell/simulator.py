@@ -93,7 +93,9 @@ def _start_pool(workers):
     spawn, not fork: the caller may hold torch / ROS threads that a forked
     child would inherit in a locked state. Each worker dies with this process
     (:func:`raed_ros.lifeline.quiet_pool_worker`), so a killed node or run
-    leaves no worker behind and no traceback.
+    leaves no worker behind and no traceback. The kernel ties that to the
+    creating thread: make a Simulator in a thread that outlives it (the main
+    thread does).
     """
     context = multiprocessing.get_context('spawn')
     with _quiet_resource_tracker():
