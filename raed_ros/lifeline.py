@@ -75,6 +75,22 @@ def die_with_parent(parent_pid, signum=signal.SIGTERM):
     return armed
 
 
+def exit_now(status):
+    """
+    Flush our output and end the process with ``status``, skipping the interpreter's teardown.
+
+    For a process whose work is saved (a node after its checkpoint, a sweep's
+    run): tearing down torch and its thread pools took ~2 s here on a loaded
+    machine, which counted against a prompt stop.
+    """
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError, AttributeError):
+            pass
+    os._exit(status if isinstance(status, int) else 1)
+
+
 def _watch(parent_pid):
     while parent_alive(parent_pid):
         time.sleep(WATCH_S)

@@ -7,7 +7,6 @@ can be stopped (SIGTERM: the runner checkpoints) without stopping the others.
 """
 
 import argparse
-import sys
 
 
 def main(argv=None):
@@ -44,4 +43,6 @@ def main(argv=None):
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    # The run's files are written when main returns: exit without the slow teardown.
+    from raed_ros import lifeline
+    lifeline.exit_now(main())

@@ -14,9 +14,9 @@ iteration (its batch is re-run on resume) rather than finish a training of
 minutes or wait for a simulator that may never answer.
 """
 
-import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
+from raed_ros import lifeline
 from raed_ros.nodes import convert, episode_client, qos, runtime, topics
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
@@ -186,4 +186,5 @@ def main(args=None):
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    # Everything is saved and shut down when main returns: exit at once.
+    lifeline.exit_now(main())

@@ -12,9 +12,9 @@ It reads only the stamp of each (serialized) command and publishes
 serialized verdicts (:mod:`raed_ros.nodes.wire`).
 """
 
-import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
+from raed_ros import lifeline
 from raed_ros.nodes import convert, qos, runtime, topics
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -79,4 +79,5 @@ def main(args=None):
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    # Everything is saved and shut down when main returns: exit at once.
+    lifeline.exit_now(main())
