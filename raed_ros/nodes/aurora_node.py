@@ -7,19 +7,22 @@ the controller targets, gathers the observations and ground truth by stamp
 trains on schedule) and records the iteration with the run recorder, so the
 run directory is the one ``raed run`` leaves. It publishes the collection's
 BDs (PointCloud2) and the run metrics (DiagnosticArray) after every iteration.
-SIGINT / SIGTERM: it stops between messages, writes a checkpoint and exits 0;
-``resume: true`` continues from it. A stop during the metrics' distraction-free
-re-evaluation abandons that re-evaluation (the iteration's metrics row is not
-written) rather than wait for a simulator that may never answer.
+SIGINT / SIGTERM: it stops between messages, or in the middle of a training,
+writes a checkpoint and exits 0; ``resume: true`` continues from it. A stop
+during a training or the metrics' distraction-free re-evaluation abandons the
+iteration (its batch is re-run on resume) rather than finish a training of
+minutes or wait for a simulator that may never answer.
 """
 
-import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
+from raed_ros import lifeline
 from raed_ros.nodes import convert, episode_client, qos, runtime, topics
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
+# The node name of the publisher of results (the nodes' default name).
+SIMULATOR_NODE = 'simulator_node'
 NODE_PARAMETERS = {
     'out_dir': 'runs/cell',                  # run directory (the files of `raed run`)
     'resume': False,                         # continue from out_dir/checkpoint.pt
@@ -72,6 +75,39 @@ class AuroraNode(Node):
         self.diagnostics.publish(convert.metrics_to_diagnostics(values, stamp))
 
 
+class PublisherWatch:
+    """
+    Warn once about each publisher of a result topic that is not a simulator node.
+
+    Any participant on the domain may publish results, and the first result
+    for an episode wins; rclpy does not say which publisher sent a message
+    (its message info has no publisher gid), so results cannot be filtered by
+    sender. This at least names every other publisher in the log. Node names
+    are chosen by the publisher itself: a hint, not an authentication (see
+    README "Security").
+    """
+
+    def __init__(self, node, subscriptions, expected=SIMULATOR_NODE):
+        """Watch the publishers of ``subscriptions`` (their resolved topics)."""
+        self.node = node
+        self.topics = [subscription.topic_name for subscription in subscriptions]
+        self.expected = expected
+        self.reported = set()
+
+    def check(self):
+        """Log each publisher not named ``expected`` that was not reported yet."""
+        for topic in self.topics:
+            for info in self.node.get_publishers_info_by_topic(topic):
+                key = (topic, bytes(info.endpoint_gid))
+                if info.node_name == self.expected or key in self.reported:
+                    continue
+                self.reported.add(key)
+                self.node.get_logger().warning(
+                    f'{topic} has a publisher that is not {self.expected}: '
+                    f'{info.node_namespace.rstrip("/")}/{info.node_name}; results are taken '
+                    'from any publisher on the domain (README "Security")')
+
+
 class _Stopped(Exception):
     """A stop request arrived while a batch was out; the batch stays pending."""
 
@@ -101,7 +137,7 @@ def graph_evaluator(client, stop):
 
 def drive(node, recorder, search, stop):
     """Run iterations until the budget is spent or a stop is requested; return status."""
-    from raed_ros.aurora.runner import run_iteration
+    from raed_ros.aurora.runner import Interrupted, run_iteration
     logger = node.get_logger()
     if not node.client.wait_for_graph():
         if stop:
@@ -112,10 +148,14 @@ def drive(node, recorder, search, stop):
     logger.info(f'graph ready; starting after iteration {search.iteration} of '
                 f'{search.iterations}')
     evaluate = graph_evaluator(node.client, stop)
+    watch = PublisherWatch(node, node.client.subscriptions)
     while not search.done and not stop:
+        watch.check()
         try:
-            report = run_iteration(search, recorder, evaluate)
-        except (_Stopped, episode_client.StopRequested):
+            # A stop in a training or a re-evaluation leaves the search as it
+            # was before the batch's results were told; resume redoes it.
+            report = run_iteration(search, recorder, evaluate, stop)
+        except (_Stopped, episode_client.StopRequested, Interrupted):
             break
         log_report(logger, report)
         node.publish_state(search, report, recorder.last_metrics)
@@ -196,4 +236,5 @@ def main(args=None):
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    # Everything is saved and shut down when main returns: exit at once.
+    lifeline.exit_now(main())

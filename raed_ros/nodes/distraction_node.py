@@ -14,9 +14,9 @@ that the simulator would have to keep; it keeps nothing but the verdicts
 not yet published. Messages travel serialized (:mod:`raed_ros.nodes.wire`).
 """
 
-import sys
 
 from diagnostic_msgs.msg import DiagnosticArray
+from raed_ros import lifeline
 from raed_ros.nodes import convert, droplog, qos, runtime, topics
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
@@ -84,4 +84,5 @@ def main(args=None):
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    # Everything is saved and shut down when main returns: exit at once.
+    lifeline.exit_now(main())
