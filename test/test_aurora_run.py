@@ -193,3 +193,22 @@ def test_resume_without_a_checkpoint_says_it_starts_a_new_run(tmp_path):
     assert result.returncode == 0, result.stderr
     lines = [line for line in result.stderr.splitlines() if 'no checkpoint' in line]
     assert lines == [f'{tmp_path / "empty"}: no checkpoint to resume from; starting a new run']
+
+
+def test_a_checkpoint_from_before_a_parameter_existed_resumes_as_its_default(tmp_path):
+    from raed_ros.aurora import checkpoint
+    out = tmp_path / 'run'
+    short = list(SMALL)
+    short[short.index('--iterations') + 1] = '3'
+    assert _run(short, out).returncode == 0
+    path = out / 'checkpoint.pt'
+    state = checkpoint.load(path)
+    assert state['parameters'].pop('training.kl_bd') == 'sample'   # written before kl_bd
+    checkpoint.save(path, state)
+    resumed = _run(['--resume', '--iterations', '4', '--quiet'], out)
+    assert resumed.returncode == 0, resumed.stderr
+    state['parameters']['training.kl_bd'] = 'mean'                   # a real change
+    checkpoint.save(path, state)
+    refused = _run(['--resume', '--iterations', '5', '--quiet'], out)
+    assert refused.returncode != 0
+    assert 'different run config (training.kl_bd)' in refused.stderr + refused.stdout

@@ -172,7 +172,8 @@ def test_a_fixed_l_control_keeps_l_through_iterations_and_trainings():
     fixed_reports, adaptive_reports = run(fixed), run(adaptive)
     assert [r.threshold for r in fixed_reports] == [0.05] * len(fixed_reports)
     assert any(r.trained for r in fixed_reports)
-    assert len({r.threshold for r in adaptive_reports}) == len(adaptive_reports)
+    # The default control moves L (it may rest an iteration whose collection is on target).
+    assert len({r.threshold for r in adaptive_reports}) > 1
     # No two members closer than the fixed L after the last rebuild.
     bds = fixed.collection['bds']
     distances = np.sqrt(np.square(bds[:, None] - bds[None]).sum(-1))

@@ -11,7 +11,12 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 NODES = ROOT / 'raed_ros' / 'nodes'
 # The role of each node module that creates publishers / subscriptions.
 ROLES = {'aurora_node.py': topics.AURORA, 'episode_client.py': topics.AURORA,
-         'simulator_node.py': topics.SIMULATOR, 'distraction_node.py': topics.DISTRACTION}
+         'simulator_node.py': topics.SIMULATOR, 'distraction_node.py': topics.DISTRACTION,
+         'episode_bridge_node.py': topics.BRIDGE}
+# Node modules that also create endpoints, outside the episode contract: the
+# stand-in cell speaks a camera's and an arm's topics, the recorder and the replay
+# take their topics from a parameter / a bag.
+OUTSIDE_CONTRACT = {'live_cell_node.py', 'recorder_node.py', 'replay.py'}
 
 
 def readme_table(heading):
@@ -77,8 +82,11 @@ def endpoints():
                 continue
             kind = node.func.attr.removeprefix('create_')
             message, name = node.args[0], node.args[1]
-            assert isinstance(name, ast.Attribute) and name.value.id == 'topics', \
-                f'{module}:{node.lineno}: topic names come from raed_ros.nodes.topics'
+            if not (isinstance(name, ast.Attribute) and name.value.id == 'topics'):
+                # The bridge's camera / arm side is a driver's topics, not the contract.
+                assert role == topics.BRIDGE, \
+                    f'{module}:{node.lineno}: topic names come from raed_ros.nodes.topics'
+                continue
             profile = node.args[2 if kind == 'publisher' else 3]
             profile = profile.attr if (isinstance(profile, ast.Attribute)
                                        and profile.value.id == 'qos') else None
@@ -103,6 +111,13 @@ def test_the_nodes_use_the_contracts_types_qos_and_ends():
         for role in topic.subscribers:
             if role != topics.VIEWERS:
                 assert (role, 'subscription', topic.name) in seen, topic.name
+
+
+def test_every_node_module_is_either_in_the_contract_or_named_outside_it():
+    creating = {path.name for path in NODES.glob('*.py')
+                if 'create_publisher(' in path.read_text()
+                or 'create_subscription(' in path.read_text()}
+    assert creating == set(ROLES) | OUTSIDE_CONTRACT
 
 
 def test_the_stamp_rule_is_what_convert_does():

@@ -173,6 +173,17 @@ def run_iteration(search, recorder, evaluate, stop=None):
     return report
 
 
+def _with_defaults(parameters):
+    # A checkpoint written before a parameter existed lacks it: compare it as the
+    # default it ran with. One naming a parameter that no longer exists stays as it is
+    # (and so is refused below, naming that key).
+    from raed_ros import run_config as run_config_io
+    try:
+        return run_config_io.from_parameters(dict(parameters)).to_parameters()
+    except ValueError:
+        return dict(parameters)
+
+
 def start_or_resume(run_config, recorder, resume):
     """
     Return the search of a new run, or of the run checkpointed in the recorder's folder.
@@ -189,7 +200,7 @@ def start_or_resume(run_config, recorder, resume):
         if state.get('format') != CHECKPOINT_FORMAT:
             raise ValueError(f'{path}: not a raed_ros run checkpoint')
         # The budget may be extended on resume; everything else must match.
-        before, now = dict(state['parameters']), run_config.to_parameters()
+        before, now = _with_defaults(state['parameters']), run_config.to_parameters()
         before.pop(BUDGET_KEY, None)
         now.pop(BUDGET_KEY, None)
         if before != now:

@@ -78,7 +78,7 @@ def _measure(args, log):
             results[int(values['episode'])] = (time.perf_counter(), status.message)
 
     node.create_subscription(Image, topics.OBSERVATION, on_image, qos.EPISODE)
-    node.create_subscription(DiagnosticArray, 'episode_status', on_status, qos.EPISODE)
+    node.create_subscription(DiagnosticArray, topics.EPISODE_STATUS, on_status, qos.EPISODE)
     node.create_subscription(Clock, '/clock', lambda m: clock.__setitem__(
         0, m.clock.sec + m.clock.nanosec * 1e-9), 1)
     commands = node.create_publisher(JointState, topics.CONTROLLER_TARGETS, qos.EPISODE)

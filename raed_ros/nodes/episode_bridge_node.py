@@ -45,7 +45,6 @@ from std_msgs.msg import Empty, Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-EPISODE_STATUS = 'episode_status'
 NODE_PARAMETERS = {
     'reset': 'service',                    # service | operator | none
     'reset_service': 'reset_scene',
@@ -165,7 +164,7 @@ class EpisodeBridgeNode(Node):
         self.observations = self.create_publisher(Image, topics.OBSERVATION, qos.EPISODE)
         self.truths = (self.create_publisher(PointCloud2, topics.GROUND_TRUTH, qos.EPISODE)
                        if p['ground_truth'] == 'camera' else None)
-        self.status = self.create_publisher(DiagnosticArray, EPISODE_STATUS, qos.EPISODE)
+        self.status = self.create_publisher(DiagnosticArray, topics.EPISODE_STATUS, qos.EPISODE)
         controller = p['controller'] or DEFAULT_CONTROLLERS[p['arm_interface']]
         if p['arm_interface'] == 'joint_trajectory':
             self.arm = self.create_publisher(JointTrajectory, f'{controller}/joint_trajectory',

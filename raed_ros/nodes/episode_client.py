@@ -34,7 +34,6 @@ from sensor_msgs.msg import Image, JointState, PointCloud2
 CLEAN_EPISODE_IDS = 10 ** 15
 
 
-EPISODE_STATUS = 'episode_status'
 
 
 class _Progress:
@@ -87,7 +86,7 @@ class EpisodeClient:
                                                qos.EPISODE, raw=True)
         self.applied = node.create_subscription(DiagnosticArray, topics.APPLIED_DISTRACTION,
                                                 self.on_applied, qos.EPISODE, raw=True)
-        self.status = node.create_subscription(DiagnosticArray, EPISODE_STATUS,
+        self.status = node.create_subscription(DiagnosticArray, topics.EPISODE_STATUS,
                                                self.on_status, qos.EPISODE)
         self.subscriptions = (self.images, self.truths, self.applied)
         self.failed = {}          # episode id -> reason, reported by the cell, not yet re-sent

@@ -24,6 +24,7 @@ GROUND_TRUTH = 'ground_truth'               # sensor_msgs/PointCloud2, sim -> au
 APPLIED_DISTRACTION = 'ground_truth/distraction'  # diagnostic_msgs/DiagnosticArray, sim -> aurora
 COLLECTION_BDS = 'collection/bds'           # sensor_msgs/PointCloud2, aurora (latched)
 DIAGNOSTICS = 'diagnostics'                 # diagnostic_msgs/DiagnosticArray, aurora (latched)
+EPISODE_STATUS = 'episode_status'           # diagnostic_msgs/DiagnosticArray, bridge -> aurora
 
 STAMP_RULE = 'episode id e: header.stamp.sec = e // 10**9, header.stamp.nanosec = e % 10**9'
 # What header.stamp holds, per topic:
@@ -33,6 +34,8 @@ STAMP_CLOCK = 'clock'                  # the node's clock (state for viewers, no
 
 # Node roles, as the README's "from -> to" column names them.
 AURORA, SIMULATOR, DISTRACTION, VIEWERS = 'aurora', 'simulator', 'distraction', 'viewers'
+# episode_bridge_node: the episode contract on top of a camera and an arm (a real cell).
+BRIDGE = 'bridge'
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,17 +58,18 @@ class Topic:
 
 
 CONTRACT = (
-    Topic(CONTROLLER_TARGETS, 'sensor_msgs/JointState', (AURORA,), (SIMULATOR, DISTRACTION),
-          'EPISODE', STAMP_EPISODE, 'the controller of one episode'),
+    Topic(CONTROLLER_TARGETS, 'sensor_msgs/JointState', (AURORA,),
+          (SIMULATOR, DISTRACTION, BRIDGE), 'EPISODE', STAMP_EPISODE,
+          'the controller of one episode'),
     Topic(CLEAN_TARGETS, 'sensor_msgs/JointState', (AURORA,), (SIMULATOR,), 'EPISODE',
           STAMP_EPISODE, 'a controller to re-run without distraction (metrics)'),
     Topic(DISTRACTIONS, 'diagnostic_msgs/DiagnosticArray', (DISTRACTION,), (SIMULATOR,),
           'EPISODE', STAMP_FIRST_EPISODE,
           'the distraction verdicts (also "none") of up to 32 episodes, one value each'),
-    Topic(OBSERVATION, 'sensor_msgs/Image', (SIMULATOR,), (AURORA,), 'EPISODE',
+    Topic(OBSERVATION, 'sensor_msgs/Image', (SIMULATOR, BRIDGE), (AURORA,), 'EPISODE',
           STAMP_EPISODE, 'the end-of-episode 40 x 40 observation',
           subscriber_qos=('SENSOR',)),   # aurora_node's observation_reliability: best_effort
-    Topic(GROUND_TRUTH, 'sensor_msgs/PointCloud2', (SIMULATOR,), (AURORA,), 'EPISODE',
+    Topic(GROUND_TRUTH, 'sensor_msgs/PointCloud2', (SIMULATOR, BRIDGE), (AURORA,), 'EPISODE',
           STAMP_FIRST_EPISODE,
           'final object positions, moved flags, puck trajectory of the episodes of one chunk'),
     Topic(APPLIED_DISTRACTION, 'diagnostic_msgs/DiagnosticArray', (SIMULATOR,), (AURORA,),
@@ -75,6 +79,8 @@ CONTRACT = (
           STAMP_CLOCK, 'the whole collection in BD space, after each iteration'),
     Topic(DIAGNOSTICS, 'diagnostic_msgs/DiagnosticArray', (AURORA,), (VIEWERS,), 'LATCHED',
           STAMP_CLOCK, 'iteration, collection size, L, metrics'),
+    Topic(EPISODE_STATUS, 'diagnostic_msgs/DiagnosticArray', (BRIDGE,), (AURORA,), 'EPISODE',
+          STAMP_EPISODE, 'a failed episode: its id (value `episode`) and the reason'),
 )
 BY_NAME = {topic.name: topic for topic in CONTRACT}
 
