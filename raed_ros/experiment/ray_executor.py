@@ -18,8 +18,9 @@ import subprocess
 import sys
 import time
 
+from raed_ros import lifeline
 from raed_ros.experiment import scheduler
-from raed_ros.experiment.progress import format_duration, ProgressBar
+from raed_ros.experiment.progress import ProgressBar
 
 # ray.wait returns at least this often, so the progress bar stays current.
 POLL_S = 0.5
@@ -57,7 +58,9 @@ def run_child(command, env, log_path, cwd, stop_grace_s):
     started = time.monotonic()
     with open(log_path, 'ab') as log:
         child = subprocess.Popen(command, stdout=log, stderr=subprocess.STDOUT,
-                                 stdin=subprocess.DEVNULL, env=dict(os.environ, **env),
+                                 stdin=subprocess.DEVNULL,
+                                 # the run dies with this Ray worker, even a SIGKILLed one
+                                 env=dict(os.environ, **lifeline.child_environment(), **env),
                                  cwd=cwd, start_new_session=True)
         try:
             # Polled, not child.wait(): Ray delivers a cancel as an exception between
@@ -108,7 +111,7 @@ def run_tasks(tasks, threads, address=None, progress=None, done_runs=0, done_ite
     remote = ray.remote(num_cpus=threads, max_retries=0)(run_child)
     outcomes = {t.name: scheduler.Outcome(t.name) for t in tasks}
     running = {}   # ObjectRef -> task
-    failed = 0
+    tally = scheduler.Tally(progress, done_runs, done_iterations)
     # Ray's C++ wait must not see an exception raised by a signal handler: the handler
     # only notes the signal, and the loop acts on it within POLL_S.
     stop = []
@@ -130,18 +133,9 @@ def run_tasks(tasks, threads, address=None, progress=None, done_runs=0, done_ite
                 except Exception as error:      # the task itself broke (e.g. its node died)
                     returncode, wall = -1, 0.0
                     progress.message(f'FAILED {task.name}: {type(error).__name__}: {error}')
-                outcomes[task.name] = scheduler.Outcome(task.name, returncode, wall)
-                if returncode == 0:
-                    done_runs += 1
-                    done_iterations += task.iterations
-                    progress.message(f'done   {task.name} in {format_duration(wall)}')
-                else:
-                    failed += 1
-                    progress.message(f'FAILED {task.name} (exit {returncode}); '
-                                     f'log: {task.log_path}')
-            live = sum(scheduler.iterations_done(t.run_dir, t.iterations)
-                       for t in running.values())
-            progress.update(done_runs, failed, done_iterations + live)
+                outcomes[task.name] = tally.record(task, returncode, wall)
+            tally.update(sum(scheduler.iterations_done(t.run_dir, t.iterations)
+                             for t in running.values()))
     except scheduler._Stop as stop:
         progress.message(f'{stop}: cancelling {len(running)} Ray task(s); their runs '
                          'checkpoint and resume on the next call')
@@ -152,7 +146,7 @@ def run_tasks(tasks, threads, address=None, progress=None, done_runs=0, done_ite
             signal.signal(sig, handler)
         if started_here:
             ray.shutdown()
-    progress.close(done_runs, failed, done_iterations)
+    tally.close()
     return outcomes
 
 

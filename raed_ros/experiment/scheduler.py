@@ -94,6 +94,35 @@ def _pinned_to(cores):
     return lambda: os.sched_setaffinity(0, cores)
 
 
+class Tally:
+    """Counts the runs that ended (and their iterations) and says each on the progress bar."""
+
+    def __init__(self, progress, done_runs=0, done_iterations=0):
+        """Start from the runs finished before this call."""
+        self.progress = progress
+        self.done_runs, self.done_iterations, self.failed = done_runs, done_iterations, 0
+
+    def record(self, task, returncode, wall):
+        """Count the end of ``task`` and return its :class:`Outcome`."""
+        if returncode == 0:
+            self.done_runs += 1
+            self.done_iterations += task.iterations
+            self.progress.message(f'done   {task.name} in {format_duration(wall)}')
+        else:
+            self.failed += 1
+            self.progress.message(f'FAILED {task.name} (exit {returncode}); '
+                                  f'log: {task.log_path}')
+        return Outcome(task.name, returncode, wall)
+
+    def update(self, live_iterations):
+        """Redraw the bar with ``live_iterations`` of the runs still going."""
+        self.progress.update(self.done_runs, self.failed, self.done_iterations + live_iterations)
+
+    def close(self):
+        """Draw the final bar."""
+        self.progress.close(self.done_runs, self.failed, self.done_iterations)
+
+
 def run_tasks(tasks, parallel, progress=None, done_runs=0, done_iterations=0,
               total_runs=None, groups=None):
     """
@@ -117,7 +146,7 @@ def run_tasks(tasks, parallel, progress=None, done_runs=0, done_iterations=0,
     pending = list(tasks)
     running = {}  # name -> (task, Popen, log handle, start time)
     outcomes = {t.name: Outcome(t.name) for t in tasks}
-    failed = 0
+    tally = Tally(progress, done_runs, done_iterations)
     previous = {sig: signal.signal(sig, _raise_stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         while pending or running:
@@ -142,17 +171,9 @@ def run_tasks(tasks, parallel, progress=None, done_runs=0, done_iterations=0,
                 if cores is not None:
                     free_groups.append(cores)
                 wall = time.monotonic() - started
-                outcomes[name] = Outcome(name, child.returncode, wall)
-                if child.returncode == 0:
-                    done_runs += 1
-                    done_iterations += task.iterations
-                    progress.message(f'done   {name} in {format_duration(wall)}')
-                else:
-                    failed += 1
-                    progress.message(f'FAILED {name} (exit {child.returncode}); '
-                                     f'log: {task.log_path}')
+                outcomes[name] = tally.record(task, child.returncode, wall)
             live = sum(iterations_done(t.run_dir, t.iterations) for t, *_ in running.values())
-            progress.update(done_runs, failed, done_iterations + live)
+            tally.update(live)
             if running:
                 time.sleep(POLL_S)
     except _Stop as stop:
@@ -165,7 +186,7 @@ def run_tasks(tasks, parallel, progress=None, done_runs=0, done_iterations=0,
             signal.signal(sig, handler)
         for entry in running.values():
             entry[2].close()
-    progress.close(done_runs, failed, done_iterations)
+    tally.close()
     return outcomes
 
 

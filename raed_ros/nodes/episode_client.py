@@ -34,8 +34,6 @@ from sensor_msgs.msg import Image, JointState, PointCloud2
 CLEAN_EPISODE_IDS = 10 ** 15
 
 
-
-
 class _Progress:
     """Logs episodes done / batch and an ETA every ``every_s`` seconds while a batch is out."""
 
