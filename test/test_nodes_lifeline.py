@@ -67,8 +67,9 @@ def running_cell(ros_world, tmp_path):
     """Start ``raed cell`` on LONG; return (graph, node pids) once an iteration is done."""
     config = tmp_path / 'long.yaml'
     config.write_text(config_document(run_config.load(None, LONG)))
+    # --respawns 0: a dead peer stops the graph (what these tests check).
     command = [sys.executable, '-m', 'raed_ros.cli', 'cell', '--config', str(config),
-               '--out', str(tmp_path / 'run')]
+               '--out', str(tmp_path / 'run'), '--respawns', '0']
     graph = ros_world.launch({'raed_cell': command}, main='raed_cell')
     ros_world.spin_until(lambda: ros_world.log_contains('iteration 1:'), STARTUP_S,
                          'the first iteration')

@@ -43,6 +43,10 @@ NODE_PARAMETERS = {
     # a batch then waits 2 x batch x this before re-sending.
     'episode_time_s': 0.0,
     'progress_every_s': 30.0,                # a progress line with episodes done / batch, ETA
+    # Simulators that pull work: one silent for lost_factor x its median chunk
+    # time (at least lost_floor_s) is lost and its episodes go to the others.
+    'lost_floor_s': 5.0,
+    'lost_factor': 10.0,
 }
 
 
@@ -79,6 +83,9 @@ class PublisherWatch:
     """
     Warn once about each publisher of a result topic that is not a simulator node.
 
+    Simulators are named ``simulator_node`` or ``simulator_node_<k>`` (``raed
+    cell --simulators N``).
+
     Any participant on the domain may publish results, and the first result
     for an episode wins; rclpy does not say which publisher sent a message
     (its message info has no publisher gid), so results cannot be filtered by
@@ -99,7 +106,7 @@ class PublisherWatch:
         for topic in self.topics:
             for info in self.node.get_publishers_info_by_topic(topic):
                 key = (topic, bytes(info.endpoint_gid))
-                if info.node_name == self.expected or key in self.reported:
+                if info.node_name.startswith(self.expected) or key in self.reported:
                     continue
                 self.reported.add(key)
                 self.node.get_logger().warning(

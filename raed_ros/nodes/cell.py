@@ -5,7 +5,10 @@ Starts simulator_node, distraction_node and aurora_node with the same config
 (a ROS params file, ``--ros-args --params-file``), streams their output, and
 stops every child when aurora_node exits, when one of them dies, on Ctrl-C /
 SIGTERM, or at ``--timeout``. The run directory (``--out``) holds the same
-files as ``raed run``.
+files as ``raed run``. ``--simulators N`` starts N simulator nodes
+(simulator_node, simulator_node_2, ...) that share each batch; a simulator or
+the distraction node that dies is restarted (``--respawns`` times at most,
+as launch's ``respawn``) and aurora_node re-sends what it held.
 """
 
 import pathlib
@@ -17,6 +20,15 @@ from raed_ros.nodes import launcher
 import yaml
 
 RECORDER_NODE = 'recorder_node'
+SIMULATOR_NODE = 'simulator_node'
+DEFAULT_RESPAWNS = 3
+
+
+def simulator_names(count):
+    """Return the node names of ``count`` simulators: simulator_node, simulator_node_2, ..."""
+    if count < 1:
+        raise ValueError(f'--simulators {count}: at least one simulator is needed')
+    return [SIMULATOR_NODE] + [f'{SIMULATOR_NODE}_{k}' for k in range(2, count + 1)]
 
 
 def add_arguments(parser):
@@ -39,6 +51,12 @@ def add_arguments(parser):
                         help='with --real-stand-in: how the bridge drives the arm')
     parser.add_argument('--real-time-factor', type=float, default=1.0,
                         help='with --real-stand-in: sim seconds per wall second (0 = max)')
+    parser.add_argument('--simulators', type=int, default=1, metavar='N',
+                        help='simulator nodes sharing each batch (default 1)')
+    parser.add_argument('--respawns', type=int, default=DEFAULT_RESPAWNS, metavar='K',
+                        help='restart a simulator or the distraction node that dies, at most '
+                             f'K times each (default {DEFAULT_RESPAWNS}; 0: a death stops '
+                             'the graph)')
     parser.add_argument('--record', nargs='?', const='mcap', choices=('mcap', 'sqlite3'),
                         help='also start recorder_node: the graph topics into OUT/bag')
 
@@ -56,7 +74,7 @@ def parse_overrides(pairs):
 
 def graph_commands(config_path, out_dir, resume=False, overrides=None, namespace='',
                    executables=None, distraction_node=True, node_parameters=None,
-                   record=None):
+                   record=None, simulators=1):
     """
     Return ``{node: argv}`` for the graph.
 
@@ -64,16 +82,20 @@ def graph_commands(config_path, out_dir, resume=False, overrides=None, namespace
     by default each node runs as ``python -m raed_ros.nodes.<node>``.
     ``node_parameters`` maps node name -> extra parameters for that node.
     ``record`` (``mcap`` / ``sqlite3``) adds recorder_node, writing ``out_dir/bag``;
-    aurora_node then also waits for it before the first batch.
+    aurora_node then also waits for it before the first batch. ``simulators``
+    > 1 adds simulator_node_2 ... (the simulator_node program under another
+    node name); aurora_node waits for all of them.
     """
     nodes = [n for n in launcher.NODES if distraction_node or n != 'distraction_node']
+    names = simulator_names(simulators)
+    nodes[nodes.index(SIMULATOR_NODE) + 1:nodes.index(SIMULATOR_NODE) + 1] = names[1:]
     if record:
         nodes.insert(0, RECORDER_NODE)
     extra = {name: {} for name in nodes}
     extra['aurora_node'].update({'out_dir': str(pathlib.Path(out_dir).resolve()),
                                  'resume': bool(resume),
-                                 'expected_command_subscribers': (2 if distraction_node else 1)
-                                 + (1 if record else 0)})
+                                 'expected_command_subscribers': (1 if distraction_node else 0)
+                                 + simulators + (1 if record else 0)})
     if record:
         extra[RECORDER_NODE].update({'out_dir': str(pathlib.Path(out_dir).resolve()),
                                      'storage': record})
@@ -84,11 +106,14 @@ def graph_commands(config_path, out_dir, resume=False, overrides=None, namespace
         extra[name].update(values)
     commands = {}
     for name in nodes:
-        program = [executables[name]] if executables and name in executables else \
-            launcher.module_command(name)
+        program_name = SIMULATOR_NODE if name in names else name
+        program = [executables[program_name]] if executables and program_name in executables \
+            else launcher.module_command(program_name)
         parameters = dict(overrides or {})
         parameters.update(extra[name])
         commands[name] = program + launcher.node_arguments(config_path, parameters, namespace)
+        if name != program_name:
+            commands[name] += ['-r', f'__node:={name}']
     return commands
 
 
@@ -159,10 +184,19 @@ def main(args):
         commands = stand_in_commands(config_path, out_dir, args.resume, overrides,
                                      args.namespace, args.arm_interface, args.real_time_factor)
     else:
-        commands = graph_commands(config_path, out_dir, args.resume, overrides, args.namespace,
-                                  distraction_node=not args.no_distraction_node,
-                                  record=getattr(args, 'record', None))
-    with launcher.ProcessGraph(commands) as graph:
+        try:
+            commands = graph_commands(config_path, out_dir, args.resume, overrides,
+                                      args.namespace,
+                                      distraction_node=not args.no_distraction_node,
+                                      record=getattr(args, 'record', None),
+                                      simulators=getattr(args, 'simulators', 1))
+        except ValueError as error:
+            print(f'raed cell: {error}')
+            return 2
+    respawns = getattr(args, 'respawns', DEFAULT_RESPAWNS)
+    respawn = {name: respawns for name in commands
+               if name.startswith(SIMULATOR_NODE) or name == 'distraction_node'}
+    with launcher.ProcessGraph(commands, respawn=respawn) as graph:
         graph.hurry = stop.repeated
         status = graph.wait(args.timeout, stop=lambda: bool(stop))
         if status == 130:

@@ -20,13 +20,23 @@ camera's ground truth when there is one); episodes without ground truth are
 told with a placeholder that the metrics never read (aurora_node leaves them
 empty). While a batch is out, a progress line every ``progress_every_s`` gives
 episodes done / batch and an ETA.
+
+When simulators announce themselves on ``work_requests`` (simulator_node
+does; a real cell's bridge does not), the batch is pulled instead of
+broadcast (:mod:`raed_ros.nodes.work_pool`): each command goes to one
+simulator by name (its JointState frame_id), as much as each asks for, so N
+simulators share a batch and every episode runs once. A lost simulator's
+episodes are re-sent to the others after its deadline (``lost_factor`` x its
+median chunk time, at least ``lost_floor_s``), not after ``result_timeout_s``;
+with no simulator left the node waits, saying so every ``LONELY_LOG_S``, and
+goes on when one (re)appears. Nothing is given up on while waiting.
 """
 
 import dataclasses
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from raed_ros.nodes import convert, qos, runtime, topics
+from raed_ros.nodes import convert, qos, runtime, topics, wire, work_pool
 from sensor_msgs.msg import Image, JointState, PointCloud2
 
 # Episode ids of distraction-free re-evaluations start here, far above any id
@@ -35,6 +45,27 @@ CLEAN_EPISODE_IDS = 10 ** 15
 
 
 EPISODE_STATUS = 'episode_status'
+# How long after the graph is matched to look for a simulator's work requests.
+WORK_REQUEST_WAIT_S = 2.0
+# With episodes to send and no simulator alive, a line this often.
+LONELY_LOG_S = 10.0
+
+
+def addressed_command_bytes(controller, episode_id, simulator):
+    """Return a command serialized for ``simulator`` only (its name as frame_id)."""
+    if not simulator:
+        return convert.controller_to_joint_state_bytes(controller, episode_id)
+    import numpy as np
+    controller = np.asarray(controller, dtype=np.float64)
+    types = wire.TYPESTORE.types
+    stamp = types['builtin_interfaces/msg/Time'](sec=episode_id // 10 ** 9,
+                                                 nanosec=episode_id % 10 ** 9)
+    message = types[wire.JOINT_STATE](
+        header=types[wire.HEADER](stamp=stamp, frame_id=simulator),
+        name=list(convert.joint_names(controller.size)),
+        position=convert.controller_to_angles(controller).astype(np.float64),
+        velocity=np.zeros(0), effort=np.zeros(0))
+    return wire.serialize(message, wire.JOINT_STATE)
 
 
 class _Progress:
@@ -89,6 +120,12 @@ class EpisodeClient:
                                                 self.on_applied, qos.EPISODE, raw=True)
         self.status = node.create_subscription(DiagnosticArray, EPISODE_STATUS,
                                                self.on_status, qos.EPISODE)
+        self.work_requests = node.create_subscription(
+            DiagnosticArray, topics.WORK_REQUESTS, self.on_work_request, qos.EPISODE)
+        self.pool = work_pool.WorkPool(params.get('lost_floor_s', 5.0),
+                                       params.get('lost_factor', 10.0))
+        self.pull = False          # True once simulators announce: commands are addressed
+        self.losses = []           # (simulator, episodes) lost since the last look
         self.subscriptions = (self.images, self.truths, self.applied)
         self.failed = {}          # episode id -> reason, reported by the cell, not yet re-sent
         self._expect(())
@@ -165,8 +202,41 @@ class EpisodeClient:
                     and (not self.with_clean
                          or (self.clean_commands.get_subscription_count() > 0
                              and self.applied.get_publisher_count() > 0)))
-        return runtime.spin_until(self.executor, matched, self.stop,
-                                  self.params['graph_wait_s'])
+        if not runtime.spin_until(self.executor, matched, self.stop,
+                                  self.params['graph_wait_s']):
+            return False
+        # A simulator's endpoints are discovered together: its work requests
+        # follow its results' publishers within moments, a bridge has none.
+        runtime.spin_until(self.executor,
+                           lambda: self.pool.simulators
+                           or self.work_requests.get_publisher_count() > 0,
+                           self.stop, WORK_REQUEST_WAIT_S)
+        self.pull = bool(self.pool.simulators) or self.work_requests.get_publisher_count() > 0
+        if self.pull:
+            self.node.get_logger().info('simulators pull work (work_requests): each episode '
+                                        'goes to one simulator')
+        return True
+
+    def on_work_request(self, msg):
+        """Record a simulator's work request (its heartbeat); note a respawned one as lost."""
+        for status in msg.status:
+            values = {kv.key: kv.value for kv in status.values}
+            try:
+                taken, capacity = int(values['taken']), int(values['capacity'])
+                chunk_size = int(values.get('chunk_size', 1))
+                chunk_s = float(values.get('chunk_s', 0.0))
+                if not status.name or min(taken, capacity, chunk_size) < 0:
+                    raise ValueError('negative count or no name')
+            except (KeyError, ValueError) as error:
+                self.node.get_logger().warning(f'dropped work request {status.name!r}: '
+                                               f'{error!r}')
+                continue
+            known = status.name in self.pool.simulators
+            self.losses += self.pool.announce(status.name, status.hardware_id, taken, capacity,
+                                              chunk_size, chunk_s)
+            if not known:
+                self.node.get_logger().info(f'simulator {status.name} asks for work '
+                                            f'({capacity} episodes)')
 
     def on_image(self, msg):
         """Keep the observation of an outstanding episode; drop anything else."""
@@ -222,6 +292,7 @@ class EpisodeClient:
             received[episode_id] = value
             if self._has_result(episode_id):
                 self.completed.add(episode_id)
+                self.pool.finished(episode_id)
             return
         self.node.get_logger().warning(f'dropped {what}: {reason}')
 
@@ -241,7 +312,6 @@ class EpisodeClient:
         back (observations None).
         """
         publisher = self.clean_commands if clean else self.commands
-        stop = self.stop
         episode_ids = [int(e) for e in episode_ids]
         self._expect(episode_ids, clean)
         controllers = dict(zip(episode_ids, controllers))
@@ -249,6 +319,70 @@ class EpisodeClient:
         sends = dict.fromkeys(episode_ids, 0)
         progress = _Progress(self.node.get_logger(), len(episode_ids),
                              self.params.get('progress_every_s', 0.0))
+        if self.pull:
+            self._pull(publisher, episode_ids, controllers, sends, progress)
+        else:
+            self._broadcast(publisher, episode_ids, controllers, todo, sends, progress)
+        done = [e for e in episode_ids if self._has_result(e)]
+        self.node.get_logger().debug(f'{len(done)} results in')
+        result = (done, [self.observations.get(e) for e in done],
+                  [dataclasses.replace(self.ground_truths.get(e) or self.placeholder_truth(),
+                                       distraction=self.distractions.get(e))
+                   for e in done])
+        self._expect(())
+        self.pool.clear()
+        return result
+
+    def _pull(self, publisher, episode_ids, controllers, sends, progress):
+        """Hand the batch out to the simulators that ask, re-sending what a lost one held."""
+        logger = self.node.get_logger()
+        queue = list(episode_ids)
+        lonely = [time.monotonic()]
+
+        def send(episode_id, simulator):
+            publisher.publish(addressed_command_bytes(controllers[episode_id], episode_id,
+                                                      simulator.identity))
+            sends[episode_id] += 1
+
+        def step():
+            losses = self.losses + self.pool.check_lost()
+            self.losses = []
+            for simulator, episodes in losses:
+                episodes = [e for e in episodes if e in controllers and not self._has_result(e)]
+                silent = time.monotonic() - simulator.last_seen
+                logger.warning(f'simulator {simulator.identity} lost (silent {silent:.1f} s, '
+                               f'deadline {self.pool.deadline(simulator):.1f} s): re-sending '
+                               f'its {len(episodes)} outstanding episode(s)')
+                queue[:0] = [e for e in episodes if e not in queue]
+            for simulator, episodes in self.pool.overdue():
+                logger.info(f'{len(episodes)} episode(s) out at {simulator.identity} for over '
+                            f'{self.pool.deadline(simulator):.1f} s: sending them again')
+                for episode_id in episodes:
+                    send(episode_id, simulator)
+                    self.pool.sent(simulator, episode_id)
+            for episode_id, simulator in self.pool.assign(queue):
+                send(episode_id, simulator)
+            now = time.monotonic()
+            if queue and not self.pool.live():
+                if now - lonely[0] >= LONELY_LOG_S:
+                    lonely[0] = now
+                    logger.warning(f'no simulator left: waiting for one, {len(queue)} '
+                                   f'episode(s) to send, {len(self.completed)} of '
+                                   f'{len(episode_ids)} done (state kept)')
+            else:
+                lonely[0] = now
+            progress.update(len(self.completed))
+            return self._complete() or all(
+                self._has_result(e) or (e in self.gave_up) for e in episode_ids)
+        subscriptions = self.subscriptions + (self.work_requests,)
+        while not runtime.spin_until(self.executor, step, self.stop, LONELY_LOG_S,
+                                     subscriptions):
+            if self.stop:
+                return
+
+    def _broadcast(self, publisher, episode_ids, controllers, todo, sends, progress):
+        """Send every command to whoever listens; re-send what is missing after the timeout."""
+        stop = self.stop
         timeout = self.result_timeout_s(len(episode_ids))
         for attempt in range(self.params['max_resends'] + 1):
             for episode_id, controller in todo:
@@ -269,14 +403,6 @@ class EpisodeClient:
                 f'{len(todo)} episode(s) without results after '
                 f'{timeout:.0f} s (attempt {attempt + 1})'
                 + ('; sending them again' if attempt < self.params['max_resends'] else ''))
-        done = [e for e in episode_ids if self._has_result(e)]
-        self.node.get_logger().debug(f'{len(done)} results in')
-        result = (done, [self.observations.get(e) for e in done],
-                  [dataclasses.replace(self.ground_truths.get(e) or self.placeholder_truth(),
-                                       distraction=self.distractions.get(e))
-                   for e in done])
-        self._expect(())
-        return result
 
     def clean_evaluate(self, controllers):
         """

@@ -99,8 +99,13 @@ class ProcessGraph:
     """A set of node processes that start together and always stop together."""
 
     def __init__(self, commands, env=None, sink=None, main=MAIN_NODE,
-                 peer_niceness=None):
-        """``commands`` maps node name -> argv; ``sink(line)`` receives their output."""
+                 peer_niceness=None, respawn=None):
+        """
+        ``commands`` maps node name -> argv; ``sink(line)`` receives their output.
+
+        ``respawn`` maps a peer's name -> how many times it is restarted when
+        it dies (as launch's ``respawn``); past that, its death stops the graph.
+        """
         self.commands = dict(commands)
         self.env = child_environment(env)
         self.sink = sink or (lambda line: print(line, flush=True))
@@ -109,22 +114,38 @@ class ProcessGraph:
         self.hurry = None        # callable: True once a second stop request came
         self.processes = {}
         self._threads = []
+        self.respawns_left = dict(respawn or {})
+        self.stopping = False
 
     def start(self):
         """Start every node (the main node last, so its peers are up first)."""
         order = sorted(self.commands, key=lambda name: name == self.main)
         for name in order:
-            process = subprocess.Popen(
-                self.commands[name], env=self.env, stdout=subprocess.PIPE,
-                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, process_group=0)
-            self.processes[name] = process
-            if name != self.main and self.peer_niceness:
-                _lower_priority(process.pid, self.peer_niceness)
-            self.sink(f'[raed cell] started {name} (pid {process.pid})')
-            thread = threading.Thread(target=self._pump, args=(name, process), daemon=True)
-            thread.start()
-            self._threads.append(thread)
+            self._start_one(name)
         return self
+
+    def _start_one(self, name):
+        process = subprocess.Popen(
+            self.commands[name], env=self.env, stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, process_group=0)
+        self.processes[name] = process
+        if name != self.main and self.peer_niceness:
+            _lower_priority(process.pid, self.peer_niceness)
+        self.sink(f'[raed cell] started {name} (pid {process.pid})')
+        thread = threading.Thread(target=self._pump, args=(name, process), daemon=True)
+        thread.start()
+        self._threads.append(thread)
+
+    def _respawn(self, name):
+        """Restart a peer that died, if it has respawns left; return True when it did."""
+        left = self.respawns_left.get(name, 0)
+        if left <= 0 or self.stopping:
+            return False
+        self.respawns_left[name] = left - 1
+        self.sink(f'[raed cell] {describe_exit(name, self.processes[name].returncode)}; '
+                  f'respawning it ({left - 1} respawn(s) left)')
+        self._start_one(name)
+        return True
 
     def _pump(self, name, process):
         for raw in iter(process.stdout.readline, b''):
@@ -148,6 +169,8 @@ class ProcessGraph:
                 pass
             for name, process in self.processes.items():
                 if name != self.main and process.poll() is not None:
+                    if self._respawn(name):
+                        continue
                     self.sink(f'[raed cell] {describe_exit(name, process.returncode)}; '
                               'stopping the graph')
                     return 1
@@ -167,6 +190,7 @@ class ProcessGraph:
         grace periods.
         """
         hurry = hurry or (lambda: False)
+        self.stopping = True
         names = sorted(self.processes, key=lambda name: name != self.main)
         stages = [(names, signal.SIGINT, MAIN_GRACE_S),
                   (names, signal.SIGTERM, SIGTERM_GRACE_S),

@@ -11,15 +11,29 @@ announced for it. Without a distraction node (none appears within
 ``distraction_wait_s``) the cell runs distraction-free and says so once.
 Messages travel serialized (:mod:`raed_ros.nodes.wire`): no Python message
 objects on the hot path.
+
+Several simulators share a batch by pulling work (docs/DESIGN.md "Many
+simulators"): each announces on ``work_requests`` its name (node name, host
+and pid: a respawned simulator is a new one), how many commands addressed to
+it it has taken and how many more it can take (``chunk_size`` x workers x 2,
+less what it holds), after every chunk and every ``HEARTBEAT_S``. aurora_node
+then addresses each command to one simulator (its name as the JointState's
+frame_id); a command with an empty frame_id is for any simulator. Once a
+distraction node was seen, an episode never runs without its verdict: it
+waits (logged every ``distraction_timeout_s``) for the restarted node, which
+answers aurora_node's re-sent command.
 """
 
 import collections
+import os
+import socket
+import statistics
 import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
-from raed_ros.nodes import convert, droplog, qos, runtime, topics
+from raed_ros.nodes import convert, droplog, qos, runtime, topics, wire
 from rclpy.node import Node
 from sensor_msgs.msg import Image, JointState, PointCloud2
 
@@ -46,6 +60,12 @@ REMEMBERED_EPISODES = 100_000
 # a foreign publisher), which would otherwise be kept forever.
 UNCLAIMED_VERDICTS = 2048
 UNCLAIMED_VERDICT_S = 60.0
+# A work request goes out at least this often (the simulator's heartbeat).
+HEARTBEAT_S = 0.5
+# Chunks a simulator asks for per worker: one running, one waiting.
+CHUNKS_PER_WORKER = 2
+# Chunk wall times kept for the median announced with each work request.
+CHUNK_TIMES = 32
 
 
 class UnclaimedVerdicts:
@@ -113,7 +133,7 @@ class SimulatorNode(Node):
         self.pending = {}          # episode id -> (controller, arrival time), not yet running
         self.verdicts = {}         # pending episode id -> Distraction | None
         self.unclaimed = UnclaimedVerdicts()   # verdicts without a pending command (yet)
-        self.running = []          # (episode ids, Submitted) in submission order
+        self.running = []          # (episode ids, start time, Submitted) in submission order
         self.in_flight = set()     # episode ids of the running chunks
         self.done = collections.OrderedDict()
         self.clean = set()         # ids of clean_targets episodes: only ground truth goes out
@@ -129,6 +149,32 @@ class SimulatorNode(Node):
         # Triggered from the pool's result thread when a chunk finishes: wakes
         # the executor so the results go out at once.
         self.chunk_finished = self.create_guard_condition(lambda: None)
+        self.identity = (f'{self.get_fully_qualified_name()}#{socket.gethostname()}:'
+                         f'{os.getpid()}')
+        self.work = self.create_publisher(DiagnosticArray, topics.WORK_REQUESTS, qos.EPISODE)
+        self.taken = 0             # commands addressed to this simulator, so far
+        self.chunk_times = collections.deque(maxlen=CHUNK_TIMES)
+        self.last_request = 0.0
+        self.distraction_seen = False   # once true, no episode runs without its verdict
+        self.last_wait_log = 0.0
+
+    def capacity(self):
+        """Return how many more episodes this simulator asks for."""
+        wanted = self.params['chunk_size'] * max(self.simulator.workers, 1) * CHUNKS_PER_WORKER
+        return max(0, wanted - len(self.pending) - len(self.in_flight))
+
+    def request_work(self, force=False):
+        """Announce name, commands taken and free capacity (at least every HEARTBEAT_S)."""
+        now = time.monotonic()
+        if not force and now - self.last_request < HEARTBEAT_S:
+            return
+        self.last_request = now
+        chunk_s = statistics.median(self.chunk_times) if self.chunk_times else 0.0
+        self.work.publish(wire.diagnostic_array(
+            (0, 0), '', [(0, self.identity, 'work request', self.get_name(),
+                          [('taken', str(self.taken)), ('capacity', str(self.capacity())),
+                           ('chunk_size', str(self.params['chunk_size'])),
+                           ('chunk_s', f'{chunk_s:.6f}')])]))
 
     def settle(self, executor):
         """Wait (bounded) for a distraction node, then start taking commands."""
@@ -136,35 +182,52 @@ class SimulatorNode(Node):
             executor, lambda: self.distraction_sub.get_publisher_count() > 0, self.stop,
             self.params['distraction_wait_s'])
         if found:
+            self.distraction_seen = True
             self.get_logger().info('distraction node found')
         self.command_sub = self.create_subscription(
             JointState, topics.CONTROLLER_TARGETS, self.on_command, qos.EPISODE, raw=True)
         self.clean_sub = self.create_subscription(
             JointState, topics.CLEAN_TARGETS, self.on_clean_command, qos.EPISODE, raw=True)
         self.get_logger().info(f'ready: {self.run.scenario}, {self.spec.controller_dim} '
-                               f'joint targets per episode')
+                               f'joint targets per episode; taking work as {self.identity}')
+        self.request_work(force=True)
+
+    def addressee(self, msg):
+        """Return the simulator a command is addressed to ('' = any), or None if unreadable."""
+        if isinstance(msg, bytes) and msg[12:17] == b'\x01\x00\x00\x00\x00':
+            return ''    # CDR little-endian, empty frame_id: the common broadcast layout
+        try:
+            return wire.read_header(msg, JointState).header.frame_id
+        except ValueError:
+            return None  # the decoder below names what is wrong
 
     def on_command(self, msg):
-        """Queue a valid controller target; log and drop a bad one."""
+        """Queue a valid controller target for this simulator; log and drop a bad one."""
+        addressee = self.addressee(msg)
+        if addressee and addressee != self.identity:
+            return False   # another simulator's episode
         try:
             episode_id, controller = convert.joint_state_to_controller(
                 msg, self.spec.controller_dim)
+            if addressee:
+                self.taken += 1
             if episode_id in self.pending or episode_id in self.in_flight \
                     or episode_id in self.done:
+                if addressee:
+                    return False   # re-sent to us: it still runs (or ran) once
                 raise ValueError(f'duplicate episode id {episode_id}')
         except ValueError as error:
             self.drops.drop('controller target', error)
-            return
+            return False
         self.pending[episode_id] = (controller, time.monotonic())
         known, verdict = self.unclaimed.claim(episode_id)
         if known:
             self.verdicts[episode_id] = verdict
+        return True
 
     def on_clean_command(self, msg):
         """Queue a target to run distraction-free (the metrics' re-evaluation)."""
-        before = len(self.pending)
-        self.on_command(msg)
-        if len(self.pending) > before:
+        if self.on_command(msg):
             episode_id = next(reversed(self.pending))
             self.verdicts[episode_id] = None
             self.clean.add(episode_id)
@@ -181,6 +244,7 @@ class SimulatorNode(Node):
         except ValueError as error:
             self.drops.drop('distraction', error)
             return
+        self.distraction_seen = True
         for episode_id, distraction in verdicts:
             if episode_id in self.pending:
                 self.verdicts[episode_id] = distraction
@@ -194,26 +258,35 @@ class SimulatorNode(Node):
         """Return the pending episode ids whose verdict is known or not needed, in order."""
         now = time.monotonic()
         self.unclaimed.expire()
-        with_distractions = self.distraction_sub.get_publisher_count() > 0
+        if self.distraction_sub.get_publisher_count() > 0:
+            self.distraction_seen = True
+        with_distractions = self.distraction_seen
         if not with_distractions and not self.free_logged:
             self.get_logger().info('no distraction node: running distraction-free')
             self.free_logged = True
-        ready = []
+        ready, late = [], []
+        timeout = self.params['distraction_timeout_s']
         for episode_id, (_, arrival) in self.pending.items():
             if episode_id in self.verdicts or not with_distractions:
                 ready.append(episode_id)
-            elif now - arrival > self.params['distraction_timeout_s']:
-                self.get_logger().warning(f'episode {episode_id}: no distraction verdict '
-                                          f'after {self.params["distraction_timeout_s"]} s, '
-                                          'running it distraction-free')
-                self.verdicts[episode_id] = None
-                ready.append(episode_id)
+            elif now - arrival > timeout:
+                late.append(episode_id)
+        if late and now - self.last_wait_log > timeout:
+            # A run at p > 0 whose episodes ran without their draw would be
+            # another experiment: they wait for the (restarted) distraction node.
+            self.last_wait_log = now
+            self.get_logger().warning(
+                f'{len(late)} episode(s) without a distraction verdict after {timeout} s '
+                f'(first {late[0]}; distraction publishers: '
+                f'{self.distraction_sub.get_publisher_count()}): the distraction node is '
+                'lost? they wait for its verdicts, never run distraction-free')
         return ready
 
     def step(self):
         """Publish the chunks that finished, then start the episodes that are ready."""
         self.publish_finished()
         self.submit_ready()
+        self.request_work()
         self.drops.flush()
 
     def submit_ready(self):
@@ -233,15 +306,17 @@ class SimulatorNode(Node):
         controllers = np.array([self.pending.pop(e)[0] for e in episode_ids])
         distractions = [self.verdicts.pop(e, None) for e in episode_ids]
         self.in_flight.update(episode_ids)
-        self.running.append((episode_ids, self.simulator.submit(
+        self.running.append((episode_ids, time.monotonic(), self.simulator.submit(
             controllers, distractions, callback=self.chunk_finished.trigger)))
 
     def publish_finished(self):
         """Publish the observations and ground truth of every finished chunk."""
-        while self.running and any(chunk.ready() for _, chunk in self.running):
-            index = next(i for i, (_, chunk) in enumerate(self.running) if chunk.ready())
-            episode_ids, chunk = self.running.pop(index)
+        while self.running and any(chunk.ready() for _, _, chunk in self.running):
+            index = next(i for i, (_, _, chunk) in enumerate(self.running) if chunk.ready())
+            episode_ids, started, chunk = self.running.pop(index)
             self.publish(episode_ids, chunk.episodes())
+            self.chunk_times.append(time.monotonic() - started)
+            self.request_work(force=True)
             self.get_logger().debug(f'published a chunk of {len(episode_ids)} episodes '
                                     f'({chunk.cpu_s:.3f} s of simulation)')
 

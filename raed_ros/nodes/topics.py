@@ -24,6 +24,7 @@ GROUND_TRUTH = 'ground_truth'               # sensor_msgs/PointCloud2, sim -> au
 APPLIED_DISTRACTION = 'ground_truth/distraction'  # diagnostic_msgs/DiagnosticArray, sim -> aurora
 COLLECTION_BDS = 'collection/bds'           # sensor_msgs/PointCloud2, aurora (latched)
 DIAGNOSTICS = 'diagnostics'                 # diagnostic_msgs/DiagnosticArray, aurora (latched)
+WORK_REQUESTS = 'work_requests'             # diagnostic_msgs/DiagnosticArray, sim -> aurora
 
 STAMP_RULE = 'episode id e: header.stamp.sec = e // 10**9, header.stamp.nanosec = e % 10**9'
 # What header.stamp holds, per topic:
@@ -71,6 +72,9 @@ CONTRACT = (
     Topic(APPLIED_DISTRACTION, 'diagnostic_msgs/DiagnosticArray', (SIMULATOR,), (AURORA,),
           'EPISODE', STAMP_FIRST_EPISODE,
           'the distractions the episodes of one chunk actually ran with, one value each'),
+    Topic(WORK_REQUESTS, 'diagnostic_msgs/DiagnosticArray', (SIMULATOR,), (AURORA,), 'EPISODE',
+          STAMP_CLOCK, ("a simulator's name, commands taken so far and free capacity "
+           "(a heartbeat; commands then carry their simulator's name as frame_id)")),
     Topic(COLLECTION_BDS, 'sensor_msgs/PointCloud2', (AURORA,), (VIEWERS,), 'LATCHED',
           STAMP_CLOCK, 'the whole collection in BD space, after each iteration'),
     Topic(DIAGNOSTICS, 'diagnostic_msgs/DiagnosticArray', (AURORA,), (VIEWERS,), 'LATCHED',

@@ -1,0 +1,134 @@
+"""
+aurora_node's view of the simulators that pull work: who may take how many episodes.
+
+Plain bookkeeping (no rclpy), so it is tested without a graph. Each simulator
+announces on ``work_requests`` its name, the commands addressed to it that it
+has taken, and its free capacity; its credit is that capacity less the
+commands sent to it that it has not taken yet (still in transit). Episodes go
+out a chunk at a time per simulator in turn, so simulators that ask together
+share a batch, and one that finishes sooner asks, and gets, more. A simulator
+silent for longer than its deadline (``factor`` x its announced median chunk
+time, never less than ``floor_s``) is lost, and so is one whose node name
+comes back under a new name (respawned): its outstanding episodes are handed
+back for re-sending. An episode out longer than that at a simulator that is
+alive is sent to it again (it ignores the copy, but the distraction node
+answers it: a restarted distraction node gets the verdicts it missed).
+"""
+
+import dataclasses
+import time
+
+
+@dataclasses.dataclass
+class Simulator:
+    """One simulator as its work requests describe it."""
+
+    identity: str           # node name#host:pid, the frame_id its commands carry
+    node: str               # the node's name (a respawned simulator keeps it)
+    last_seen: float
+    taken: int = 0          # commands addressed to it that it has received
+    capacity: int = 0       # more episodes it asks for (at its last request)
+    chunk_size: int = 1
+    chunk_s: float = 0.0    # its median chunk wall time
+    sent: int = 0           # commands addressed to it
+    lost: bool = False
+    out: dict = dataclasses.field(default_factory=dict)   # episode id -> last send time
+
+    def credit(self):
+        """Return how many episodes it can be sent now."""
+        return 0 if self.lost else max(0, self.capacity - (self.sent - self.taken))
+
+
+class WorkPool:
+    """The simulators of the domain and the episodes each one holds."""
+
+    def __init__(self, floor_s=5.0, factor=10.0, clock=time.monotonic):
+        """Lose a simulator silent for ``factor`` x its chunk time, at least ``floor_s``."""
+        self.floor_s, self.factor, self.clock = floor_s, factor, clock
+        self.simulators = {}     # identity -> Simulator
+
+    def deadline(self, simulator):
+        """Return the silence (and episode wait) after which ``simulator`` counts as lost."""
+        return max(self.floor_s, self.factor * simulator.chunk_s)
+
+    def live(self):
+        """Return the simulators not lost, in the order they first asked."""
+        return [s for s in self.simulators.values() if not s.lost]
+
+    def announce(self, identity, node, taken, capacity, chunk_size=1, chunk_s=0.0):
+        """
+        Record a work request; return ``[(lost simulator, its episodes)]``.
+
+        A new name for a node that is already known means that node was
+        restarted: the old one is lost at once.
+        """
+        now = self.clock()
+        losses = []
+        simulator = self.simulators.get(identity)
+        if simulator is None:
+            for other in self.live():
+                if other.node == node:
+                    losses.append(self._lose(other))
+            simulator = self.simulators[identity] = Simulator(identity, node, now)
+        simulator.lost = False
+        simulator.last_seen, simulator.taken, simulator.capacity = now, taken, capacity
+        simulator.chunk_size, simulator.chunk_s = max(1, chunk_size), max(0.0, chunk_s)
+        return losses
+
+    def _lose(self, simulator):
+        simulator.lost = True
+        episodes = sorted(simulator.out)
+        simulator.out.clear()
+        return simulator, episodes
+
+    def check_lost(self):
+        """Return ``[(simulator, its episodes)]`` for each simulator silent past its deadline."""
+        now = self.clock()
+        return [self._lose(s) for s in self.live()
+                if now - s.last_seen > self.deadline(s)]
+
+    def overdue(self):
+        """Return ``[(simulator, episodes)]`` out longer than its deadline (sent again)."""
+        now = self.clock()
+        late = []
+        for simulator in self.live():
+            episodes = sorted(e for e, sent in simulator.out.items()
+                              if now - sent > self.deadline(simulator))
+            if episodes:
+                late.append((simulator, episodes))
+        return late
+
+    def sent(self, simulator, episode_id):
+        """Note one command addressed to ``simulator``."""
+        simulator.sent += 1
+        simulator.out[episode_id] = self.clock()
+
+    def assign(self, queue):
+        """
+        Take episodes off the front of ``queue`` (a list); return ``[(episode, simulator)]``.
+
+        In turns of at most one chunk per simulator while any has credit.
+        """
+        assigned = []
+        while queue:
+            given = 0
+            for simulator in self.live():
+                take = min(simulator.credit(), simulator.chunk_size, len(queue))
+                for episode_id in queue[:take]:
+                    assigned.append((episode_id, simulator))
+                    self.sent(simulator, episode_id)
+                del queue[:take]
+                given += take
+            if not given:
+                break
+        return assigned
+
+    def finished(self, episode_id):
+        """Forget an episode whose results are in, wherever it was."""
+        for simulator in self.simulators.values():
+            simulator.out.pop(episode_id, None)
+
+    def clear(self):
+        """Forget every outstanding episode (a batch ended)."""
+        for simulator in self.simulators.values():
+            simulator.out.clear()

@@ -1,0 +1,125 @@
+"""
+Many simulators share a batch (pulled work); losing one loses no episode.
+
+Every graph run here must end with the collection ``raed run`` builds for the
+same tiny config (test_nodes_graph's), whatever the number of simulators and
+whichever of them dies.
+"""
+
+import os
+import signal
+import sys
+
+import pytest
+from raed_ros.nodes import cell, work_pool
+from test_nodes_graph import assert_same_collection, GRAPH_TIMEOUT_S, inprocess, tiny_config
+
+pytest_plugins = ['test_nodes_harness']   # the ros_world fixture
+__all__ = ['inprocess', 'tiny_config']     # fixtures, used by name
+SMALL_CHUNKS = {'workers': 1, 'chunk_size': 4}
+
+
+class Clock:
+    def __init__(self):
+        self.now = 0.0
+
+    def __call__(self):
+        return self.now
+
+
+def test_work_pool_shares_by_credit_and_hands_back_a_lost_simulators_episodes():
+    clock = Clock()
+    pool = work_pool.WorkPool(floor_s=5.0, factor=10.0, clock=clock)
+    pool.announce('a#h:1', 'a', taken=0, capacity=8, chunk_size=4, chunk_s=0.1)
+    pool.announce('b#h:2', 'b', taken=0, capacity=8, chunk_size=4, chunk_s=1.0)
+    queue = list(range(20))
+    assigned = pool.assign(queue)
+    # In turns of a chunk: a gets 0-3, b 4-7, a 8-11, b 12-15; 16-19 wait.
+    assert [(e, s.identity[0]) for e, s in assigned] == (
+        [(e, 'a') for e in range(4)] + [(e, 'b') for e in range(4, 8)]
+        + [(e, 'a') for e in range(8, 12)] + [(e, 'b') for e in range(12, 16)])
+    assert queue == [16, 17, 18, 19]
+    # No new credit until a simulator has taken what it was sent.
+    pool.announce('a#h:1', 'a', taken=4, capacity=4, chunk_size=4, chunk_s=0.1)
+    assert pool.assign(queue) == []
+    pool.announce('a#h:1', 'a', taken=8, capacity=8, chunk_size=4, chunk_s=0.1)
+    assert [e for e, _ in pool.assign(queue)] == [16, 17, 18, 19]
+    for episode_id in range(12):
+        pool.finished(episode_id)
+    # b (chunk 1 s) is lost after 10 s of silence; a (0.1 s chunks) after the 5 s floor.
+    clock.now = 6.0
+    pool.announce('b#h:2', 'b', taken=8, capacity=0, chunk_size=4, chunk_s=1.0)
+    lost = pool.check_lost()
+    assert [(s.identity, episodes) for s, episodes in lost] == [('a#h:1', [16, 17, 18, 19])]
+    # A respawned b (same node, new name) makes the old b lost at once.
+    losses = pool.announce('b#h:3', 'b', taken=0, capacity=8, chunk_size=4)
+    assert [(s.identity, episodes) for s, episodes in losses] == [('b#h:2', list(range(12, 16)))]
+    assert [s.identity for s in pool.live()] == ['b#h:3']
+
+
+def simulator_parameters(count):
+    return {name: dict(SMALL_CHUNKS) for name in cell.simulator_names(count)}
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+@pytest.mark.parametrize('simulators', [1, 2, 3])
+def test_simulators_share_each_batch_to_the_in_process_collection(
+        ros_world, tmp_path, tiny_config, inprocess, simulators):
+    out = tmp_path / 'run'
+    graph = ros_world.launch(cell.graph_commands(
+        tiny_config, out, simulators=simulators,
+        node_parameters=simulator_parameters(simulators)))
+    status = graph.wait(GRAPH_TIMEOUT_S)
+    assert status == 0, '\n'.join(ros_world.lines[-60:])
+    assert_same_collection(out, inprocess)
+    for name in cell.simulator_names(simulators):
+        assert ros_world.log_contains(f'simulator /{name}#'), name
+    assert not ros_world.log_contains('duplicate result')
+    assert not ros_world.log_contains('lost (silent')
+
+
+def started_pids(world):
+    return {line.split('started ', 1)[1].split(' (pid ')[0]:
+            int(line.rsplit('pid ', 1)[1].rstrip(')'))
+            for line in world.lines if '[raed cell] started ' in line}
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_one_of_two_simulators_killed_mid_iteration_loses_no_episode(
+        ros_world, tmp_path, tiny_config, inprocess):
+    out = tmp_path / 'run'
+    graph = ros_world.launch(cell.graph_commands(
+        tiny_config, out, simulators=2, node_parameters=simulator_parameters(2)))
+    # The next batch goes out as iteration 1 is logged: kill one simulator then.
+    ros_world.spin_until(lambda: ros_world.log_contains('iteration 1:'), GRAPH_TIMEOUT_S,
+                         'the first iteration')
+    os.kill(started_pids(ros_world)['simulator_node_2'], signal.SIGKILL)
+    aurora = graph.processes['aurora_node']
+    ros_world.spin_until(lambda: aurora.poll() is not None, GRAPH_TIMEOUT_S,
+                         'aurora_node to finish')
+    assert aurora.returncode == 0, '\n'.join(ros_world.lines[-60:])
+    assert_same_collection(out, inprocess)
+    assert any('simulator /simulator_node_2#' in line and 'lost (silent' in line
+               and 're-sending its' in line for line in ros_world.lines), \
+        '\n'.join(ros_world.lines[-60:])
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_raed_cell_respawns_its_only_simulator_and_completes_the_same_collection(
+        ros_world, tmp_path, tiny_config, inprocess):
+    out = tmp_path / 'run'
+    raed_cell = [sys.executable, '-m', 'raed_ros.cli', 'cell', '--config', str(tiny_config),
+                 '--out', str(out), '--simulators', '1', '--set', 'workers=1']
+    graph = ros_world.launch({'raed_cell': raed_cell}, main='raed_cell')
+    ros_world.spin_until(lambda: ros_world.log_contains('iteration 1:'), GRAPH_TIMEOUT_S,
+                         'the first iteration')
+    os.kill(started_pids(ros_world)['simulator_node'], signal.SIGKILL)
+    process = graph.processes['raed_cell']
+    ros_world.spin_until(lambda: process.poll() is not None, GRAPH_TIMEOUT_S,
+                         'raed cell to finish')
+    assert process.returncode == 0, '\n'.join(ros_world.lines[-60:])
+    assert_same_collection(out, inprocess)
+    assert ros_world.log_contains('simulator_node was killed by SIGKILL; respawning it')
