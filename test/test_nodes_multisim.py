@@ -12,7 +12,7 @@ import sys
 
 import pytest
 from raed_ros.nodes import cell, work_pool
-from test_nodes_graph import assert_same_collection, GRAPH_TIMEOUT_S, inprocess, tiny_config
+from test_nodes_graph import GRAPH_TIMEOUT_S, assert_same_collection, inprocess, tiny_config
 
 pytest_plugins = ['test_nodes_harness']   # the ros_world fixture
 __all__ = ['inprocess', 'tiny_config']     # fixtures, used by name
@@ -112,7 +112,7 @@ def test_raed_cell_respawns_its_only_simulator_and_completes_the_same_collection
         ros_world, tmp_path, tiny_config, inprocess):
     out = tmp_path / 'run'
     raed_cell = [sys.executable, '-m', 'raed_ros.cli', 'cell', '--config', str(tiny_config),
-                 '--out', str(out), '--simulators', '1', '--set', 'workers=1']
+                 '--out', str(out), '--simulators', '1']
     graph = ros_world.launch({'raed_cell': raed_cell}, main='raed_cell')
     ros_world.spin_until(lambda: ros_world.log_contains('iteration 1:'), GRAPH_TIMEOUT_S,
                          'the first iteration')

@@ -17,7 +17,12 @@ node's own start-up (importing torch, building the search), which is what the
 run waits for; the peers are ready seconds before it anyway. While episodes
 run, the AURORA node mostly waits, so the workers keep the cores. The
 children stay in our session (a new session per child would also be a new
-scheduling group, where niceness does not reach).
+scheduling group, where niceness does not reach). Only until the main node
+says it is ready (``READY_MARK`` in its output): then the peers and their
+workers get our niceness back, since at +10 any competing process on the
+machine starved the part that does the work (the graph's overhead under
+load). Giving priority back needs CAP_SYS_NICE (root); without it the peers
+stay at +10 and the launcher says so once.
 """
 
 import os
@@ -43,6 +48,8 @@ KILL_WAIT_S = 1.0
 STOP_DEADLINE_S = MAIN_GRACE_S + SIGTERM_GRACE_S + KILL_WAIT_S
 # Niceness added to the peers of the main node (0: same priority as the main node).
 PEER_NICENESS = 10
+# What the main node prints once its graph is up (aurora_node's "graph ready; ...").
+READY_MARK = 'graph ready'
 # How often wait() looks at the peers and the stop request.
 WAIT_POLL_S = 0.1
 
@@ -95,6 +102,21 @@ def _lower_priority(pid, niceness):
         pass   # gone already, or not allowed: it runs at our priority
 
 
+def _descendants(pid):
+    """Return the pids of every descendant of ``pid`` (Linux /proc; [] elsewhere)."""
+    found, todo = [], [pid]
+    while todo:
+        parent = todo.pop()
+        try:
+            with open(f'/proc/{parent}/task/{parent}/children') as stream:
+                children = [int(child) for child in stream.read().split()]
+        except OSError:
+            children = []
+        found += children
+        todo += children
+    return found
+
+
 class ProcessGraph:
     """A set of node processes that start together and always stop together."""
 
@@ -116,6 +138,7 @@ class ProcessGraph:
         self._threads = []
         self.respawns_left = dict(respawn or {})
         self.stopping = False
+        self.ready = False       # the main node reported ready: peers run at our priority
 
     def start(self):
         """Start every node (the main node last, so its peers are up first)."""
@@ -129,7 +152,7 @@ class ProcessGraph:
             self.commands[name], env=self.env, stdout=subprocess.PIPE,
             stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, process_group=0)
         self.processes[name] = process
-        if name != self.main and self.peer_niceness:
+        if name != self.main and self.peer_niceness and not self.ready:
             _lower_priority(process.pid, self.peer_niceness)
         self.sink(f'[raed cell] started {name} (pid {process.pid})')
         thread = threading.Thread(target=self._pump, args=(name, process), daemon=True)
@@ -149,8 +172,33 @@ class ProcessGraph:
 
     def _pump(self, name, process):
         for raw in iter(process.stdout.readline, b''):
-            self.sink(f'[{name}] {raw.decode(errors="replace").rstrip()}')
+            line = raw.decode(errors="replace").rstrip()
+            self.sink(f'[{name}] {line}')
+            if name == self.main and not self.ready and READY_MARK in line:
+                self._restore_peers()
         process.stdout.close()
+
+    def _restore_peers(self):
+        """Give the peers and their workers our niceness back (the main node is ready)."""
+        self.ready = True
+        if not self.peer_niceness:
+            return
+        ours = os.getpriority(os.PRIO_PROCESS, 0)
+        refused = 0
+        for name, process in list(self.processes.items()):
+            if name == self.main:
+                continue
+            for pid in [process.pid] + _descendants(process.pid):
+                try:
+                    os.setpriority(os.PRIO_PROCESS, pid, ours)
+                except PermissionError:
+                    refused += 1
+                except OSError:
+                    pass   # gone already
+        if refused:
+            self.sink(f'[raed cell] could not give the peers their priority back '
+                      f'({refused} processes; needs CAP_SYS_NICE): they stay at '
+                      f'+{self.peer_niceness}')
 
     def wait(self, timeout_s=None, stop=None):
         """
