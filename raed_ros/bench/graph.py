@@ -17,6 +17,14 @@ pairs in alternating order and summarises each side's fastest run.
 graph_record_s / graph_s - 1 and ``record_lost`` (episode messages and
 iteration states the run made that are not in the bag, counted against the
 run's own budget) to the summary.
+
+``--simulators 1,2`` instead runs the graph once per count of simulator nodes
+(each with one worker: the simulation runs in the simulator node itself) and
+prints ``{"summary": {"episodes_per_s": {"1": ..., "2": ...}, "speedup": ...}}``:
+episodes of the whole budget over the summed simulation seconds (sending a
+batch until all its results are in, from metrics.csv), speedup = the last
+count's over the first's. ``--load N`` starts N busy processes (niceness 0)
+beside every run, both sides of the comparison, to measure a loaded machine.
 """
 
 import csv
@@ -53,6 +61,11 @@ def add_arguments(parser):
                         help='give up on the graph run after this many seconds')
     parser.add_argument('--record', action='store_true',
                         help='also time the graph with recorder_node (record_overhead)')
+    parser.add_argument('--simulators', metavar='N,M,...',
+                        help='compare graphs of N, M, ... simulator nodes (one worker each): '
+                             'episodes per second of the simulation phase, and the speedup')
+    parser.add_argument('--load', type=int, default=0, metavar='N',
+                        help='N busy processes at niceness 0 beside every run')
     parser.add_argument('--repeats', type=int, default=1,
                         help='pairs of runs, in alternating order; the summary takes each '
                         "side's fastest (others' load on a shared machine only slows runs)")
@@ -111,11 +124,20 @@ def record_lost(out_dir, run_config):
     return lost, sum(found.counts.values())
 
 
-def run_graph_timed(config_path, out_dir, timeout_s, record=None):
-    """Run through the node graph; return its JSON line (raises if the graph fails)."""
+def run_graph_timed(config_path, out_dir, timeout_s, record=None, simulators=None):
+    """
+    Run through the node graph; return its JSON line (raises if the graph fails).
+
+    ``simulators``: that many simulator nodes, each with one worker.
+    """
     out_dir = pathlib.Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    commands = cell.graph_commands(str(config_path), out_dir, record=record)
+    if simulators:
+        commands = cell.graph_commands(
+            str(config_path), out_dir, record=record, simulators=simulators,
+            node_parameters={name: {'workers': 1} for name in cell.simulator_names(simulators)})
+    else:
+        commands = cell.graph_commands(str(config_path), out_dir, record=record)
     lines = []
     # A private domain so a benchmark never talks to another graph on this machine.
     env = {'ROS_DOMAIN_ID': os.environ.get('ROS_DOMAIN_ID', str(100 + os.getpid() % 100)),
@@ -131,11 +153,75 @@ def run_graph_timed(config_path, out_dir, timeout_s, record=None):
     return _run_line('graph_record' if record else 'graph', seconds, out_dir)
 
 
+class BusyLoad:
+    """``count`` processes spinning at niceness 0 while the block runs (``--load``)."""
+
+    def __init__(self, count):
+        """Start nothing yet."""
+        self.count, self.processes = count, []
+
+    def __enter__(self):
+        """Start the busy processes."""
+        self.processes = [subprocess.Popen([sys.executable, '-c', 'while True: pass'],
+                                           stdin=subprocess.DEVNULL)
+                          for _ in range(self.count)]
+        return self
+
+    def __exit__(self, *exc):
+        """Kill them."""
+        for process in self.processes:
+            process.kill()
+        for process in self.processes:
+            process.wait()
+        return False
+
+
+def compare_simulators(args, resolved, counts):
+    """Run the graph with each count of simulators; print lines and the speedup summary."""
+    episodes = resolved.aurora.resolved_iterations(resolved.scenario) * resolved.aurora.batch_size
+    rates = {}
+    with tempfile.TemporaryDirectory(prefix='raed_bench_graph_') as scratch:
+        root = pathlib.Path(args.out or scratch)
+        root.mkdir(parents=True, exist_ok=True)
+        config_path = root / 'bench_config.yaml'
+        config_path.write_text(config_document(resolved))
+        print(json.dumps({'config': resolved.to_parameters(), 'load': args.load}), flush=True)
+        for count in counts:
+            out = root / f'graph_{count}_simulators'
+            try:
+                line = run_graph_timed(config_path, out, args.timeout, simulators=count)
+            except (RuntimeError, subprocess.TimeoutExpired) as error:
+                print(json.dumps({'error': str(error)}), flush=True)
+                return 1
+            rates[str(count)] = round(episodes / line['sim_s'], 2)
+            line.update(simulators=count, episodes=episodes, episodes_per_s=rates[str(count)],
+                        sim_ms_per_episode=round(1000.0 * line['sim_s'] / episodes, 3),
+                        same_collection_as_first=_same_collection(
+                            root / f'graph_{counts[0]}_simulators', out))
+            print(json.dumps(line), flush=True)
+    first, last = rates[str(counts[0])], rates[str(counts[-1])]
+    print(json.dumps({'summary': {'episodes_per_s': rates,
+                                  'speedup': round(last / first, 3)}}), flush=True)
+    return 0
+
+
 def main(args):
     """Run both, print the JSON lines; return 0 (1 when a run fails)."""
     overrides = dict(DEFAULTS) if not args.config else {}
     overrides.update(cell.parse_overrides(args.set))
     resolved = run_config.load(args.config, overrides)
+    with BusyLoad(getattr(args, 'load', 0)):
+        if getattr(args, 'simulators', None):
+            try:
+                counts = [int(n) for n in args.simulators.split(',')]
+            except ValueError:
+                raise SystemExit(f'--simulators {args.simulators!r}: expected N,M,...')
+            return compare_simulators(args, resolved, counts)
+        return compare(args, resolved)
+
+
+def compare(args, resolved):
+    """Time the in-process run against the graph (and the recorder); print the summary."""
     times = {'inprocess': [], 'graph': [], 'graph_record': []}
     lost = []
     with tempfile.TemporaryDirectory(prefix='raed_bench_graph_') as scratch:
@@ -173,6 +259,8 @@ def main(args):
     inprocess_s, graph_s = min(times['inprocess']), min(times['graph'])
     summary = {'inprocess_s': round(inprocess_s, 3), 'graph_s': round(graph_s, 3),
                'overhead': round(graph_s / inprocess_s - 1.0, 4)}
+    if args.load:
+        summary['load'] = args.load
     if args.record:
         record_s = min(times['graph_record'])
         summary.update(graph_record_s=round(record_s, 3),

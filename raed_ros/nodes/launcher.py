@@ -172,7 +172,7 @@ class ProcessGraph:
 
     def _pump(self, name, process):
         for raw in iter(process.stdout.readline, b''):
-            line = raw.decode(errors="replace").rstrip()
+            line = raw.decode(errors='replace').rstrip()
             self.sink(f'[{name}] {line}')
             if name == self.main and not self.ready and READY_MARK in line:
                 self._restore_peers()
