@@ -73,8 +73,9 @@ CONTRACT = (
           'EPISODE', STAMP_FIRST_EPISODE,
           'the distractions the episodes of one chunk actually ran with, one value each'),
     Topic(WORK_REQUESTS, 'diagnostic_msgs/DiagnosticArray', (SIMULATOR,), (AURORA,), 'EPISODE',
-          STAMP_CLOCK, ("a simulator's name, commands taken so far and free capacity "
-           "(a heartbeat; commands then carry their simulator's name as frame_id)")),
+          STAMP_CLOCK,
+          "a simulator's name, commands taken so far and free capacity "
+          "(a heartbeat; commands then carry their simulator's name as frame_id)"),
     Topic(COLLECTION_BDS, 'sensor_msgs/PointCloud2', (AURORA,), (VIEWERS,), 'LATCHED',
           STAMP_CLOCK, 'the whole collection in BD space, after each iteration'),
     Topic(DIAGNOSTICS, 'diagnostic_msgs/DiagnosticArray', (AURORA,), (VIEWERS,), 'LATCHED',
