@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from raed_ros.cell import draw_distraction
 from raed_ros.nodes import cell, convert, qos, topics
-from test_nodes_graph import GRAPH_TIMEOUT_S, assert_same_collection, inprocess, tiny_config
-from test_nodes_simulator import Client, SCENARIO, SEED, STARTUP_S, simulator
+from test_nodes_graph import assert_same_collection, GRAPH_TIMEOUT_S, inprocess, tiny_config
+from test_nodes_simulator import Client, SCENARIO, SEED, simulator, STARTUP_S
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 pytest_plugins = ['test_nodes_harness']   # the ros_world fixture

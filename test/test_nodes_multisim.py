@@ -12,7 +12,7 @@ import sys
 
 import pytest
 from raed_ros.nodes import cell, work_pool
-from test_nodes_graph import GRAPH_TIMEOUT_S, assert_same_collection, inprocess, tiny_config
+from test_nodes_graph import assert_same_collection, GRAPH_TIMEOUT_S, inprocess, tiny_config
 
 pytest_plugins = ['test_nodes_harness']   # the ros_world fixture
 __all__ = ['inprocess', 'tiny_config']     # fixtures, used by name

@@ -17,7 +17,7 @@ import subprocess
 
 import pytest
 from raed_ros.nodes import cell
-from test_nodes_graph import GRAPH_TIMEOUT_S, assert_same_collection, inprocess, tiny_config
+from test_nodes_graph import assert_same_collection, GRAPH_TIMEOUT_S, inprocess, tiny_config
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 pytest_plugins = ['test_nodes_harness']   # the ros_world fixture
