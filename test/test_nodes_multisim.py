@@ -123,3 +123,29 @@ def test_raed_cell_respawns_its_only_simulator_and_completes_the_same_collection
     assert process.returncode == 0, '\n'.join(ros_world.lines[-60:])
     assert_same_collection(out, inprocess)
     assert ros_world.log_contains('simulator_node was killed by SIGKILL; respawning it')
+
+
+def test_peers_get_their_priority_back_once_the_main_node_is_ready(tmp_path):
+    import time
+    from raed_ros.nodes import launcher
+    if os.geteuid() != 0:
+        pytest.skip('giving priority back needs root (CAP_SYS_NICE)')
+    go = tmp_path / 'go'
+    main = [sys.executable, '-c',
+            'import os, sys, time\n'
+            f'while not os.path.exists({str(go)!r}): time.sleep(0.05)\n'
+            f'print("{launcher.READY_MARK}; starting", flush=True)\n'
+            'time.sleep(60)\n']
+    peer = [sys.executable, '-c', 'import time; time.sleep(60)']
+    lines = []
+    with launcher.ProcessGraph({'simulator_node': peer, 'aurora_node': main},
+                               sink=lines.append) as graph:
+        peer_pid = graph.processes['simulator_node'].pid
+        ours = os.getpriority(os.PRIO_PROCESS, 0)
+        assert os.getpriority(os.PRIO_PROCESS, peer_pid) == min(
+            ours + launcher.PEER_NICENESS, 19)
+        go.touch()
+        deadline = time.monotonic() + 30
+        while os.getpriority(os.PRIO_PROCESS, peer_pid) != ours:
+            assert time.monotonic() < deadline, lines
+            time.sleep(0.05)
