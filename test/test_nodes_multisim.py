@@ -75,6 +75,8 @@ def test_simulators_share_each_batch_to_the_in_process_collection(
     assert_same_collection(out, inprocess)
     for name in cell.simulator_names(simulators):
         assert ros_world.log_contains(f'simulator /{name}#'), name
+        assert any('episodes sent to:' in line and f'{name} ' in line
+                   for line in ros_world.lines), f'{name} got no work'
     assert not ros_world.log_contains('duplicate result')
     assert not ros_world.log_contains('lost (silent')
 
@@ -149,3 +151,34 @@ def test_peers_get_their_priority_back_once_the_main_node_is_ready(tmp_path):
         while os.getpriority(os.PRIO_PROCESS, peer_pid) != ours:
             assert time.monotonic() < deadline, lines
             time.sleep(0.05)
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_simulator_that_joins_mid_run_takes_the_work_of_a_frozen_one(
+        ros_world, tmp_path, tiny_config, inprocess):
+    out = tmp_path / 'run'
+    commands = cell.graph_commands(tiny_config, out, simulators=2,
+                                   node_parameters=simulator_parameters(2))
+    joiner = commands.pop('simulator_node_2')
+    commands['aurora_node'] = [a.replace('expected_command_subscribers:=3',
+                                         'expected_command_subscribers:=2')
+                               for a in commands['aurora_node']]
+    graph = ros_world.launch(commands)
+    ros_world.spin_until(lambda: ros_world.log_contains('iteration 1:'), GRAPH_TIMEOUT_S,
+                         'the first iteration')
+    first = graph.processes['simulator_node'].pid
+    os.kill(first, signal.SIGSTOP)     # frozen: silent, so aurora_node loses it
+    try:
+        ros_world.launch({'simulator_node_2': joiner}, main='simulator_node_2')
+        ros_world.spin_until(lambda: any('simulator_node_2 ' in line and 'sent to:' in line
+                                         for line in ros_world.lines),
+                             GRAPH_TIMEOUT_S, 'the joining simulator to get work')
+    finally:
+        os.kill(first, signal.SIGCONT)
+    aurora = graph.processes['aurora_node']
+    ros_world.spin_until(lambda: aurora.poll() is not None, GRAPH_TIMEOUT_S,
+                         'aurora_node to finish')
+    assert aurora.returncode == 0, '\n'.join(ros_world.lines[-60:])
+    assert_same_collection(out, inprocess)
+    assert ros_world.log_contains('simulator /simulator_node#')

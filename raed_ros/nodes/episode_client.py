@@ -32,6 +32,7 @@ with no simulator left the node waits, saying so every ``LONELY_LOG_S``, and
 goes on when one (re)appears. Nothing is given up on while waiting.
 """
 
+import collections
 import dataclasses
 import time
 
@@ -338,6 +339,7 @@ class EpisodeClient:
         logger = self.node.get_logger()
         queue = list(episode_ids)
         lonely = [time.monotonic()]
+        shares = collections.Counter()    # episodes handed to each simulator (node name)
 
         def send(episode_id, simulator):
             publisher.publish(addressed_command_bytes(controllers[episode_id], episode_id,
@@ -362,6 +364,7 @@ class EpisodeClient:
                     self.pool.sent(simulator, episode_id)
             for episode_id, simulator in self.pool.assign(queue):
                 send(episode_id, simulator)
+                shares[simulator.node] += 1
             now = time.monotonic()
             if queue and not self.pool.live():
                 if now - lonely[0] >= LONELY_LOG_S:
@@ -379,6 +382,8 @@ class EpisodeClient:
                                      subscriptions):
             if self.stop:
                 return
+        logger.info(f'{len(episode_ids)} episodes sent to: '
+                    + ', '.join(f'{node} {count}' for node, count in sorted(shares.items())))
 
     def _broadcast(self, publisher, episode_ids, controllers, todo, sends, progress):
         """Send every command to whoever listens; re-send what is missing after the timeout."""
