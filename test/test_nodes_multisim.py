@@ -155,7 +155,7 @@ def test_peers_get_their_priority_back_once_the_main_node_is_ready(tmp_path):
 
 @pytest.mark.ros
 @pytest.mark.slow
-def test_a_simulator_that_joins_mid_run_takes_the_work_of_a_frozen_one(
+def test_with_no_simulator_left_aurora_waits_and_a_joining_one_takes_the_work(
         ros_world, tmp_path, tiny_config, inprocess):
     out = tmp_path / 'run'
     commands = cell.graph_commands(tiny_config, out, simulators=2,
@@ -170,6 +170,9 @@ def test_a_simulator_that_joins_mid_run_takes_the_work_of_a_frozen_one(
     first = graph.processes['simulator_node'].pid
     os.kill(first, signal.SIGSTOP)     # frozen: silent, so aurora_node loses it
     try:
+        # With no simulator left aurora_node waits, saying so, with its state kept.
+        ros_world.spin_until(lambda: ros_world.log_contains('no simulator left: waiting'),
+                             GRAPH_TIMEOUT_S, 'aurora_node to say it has no simulator')
         ros_world.launch({'simulator_node_2': joiner}, main='simulator_node_2')
         ros_world.spin_until(lambda: any('simulator_node_2 ' in line and 'sent to:' in line
                                          for line in ros_world.lines),
