@@ -17,7 +17,12 @@ node's own start-up (importing torch, building the search), which is what the
 run waits for; the peers are ready seconds before it anyway. While episodes
 run, the AURORA node mostly waits, so the workers keep the cores. The
 children stay in our session (a new session per child would also be a new
-scheduling group, where niceness does not reach).
+scheduling group, where niceness does not reach). Only until the main node
+says it is ready (``READY_MARK`` in its output): then the peers and their
+workers get our niceness back, since at +10 any competing process on the
+machine starved the part that does the work (the graph's overhead under
+load). Giving priority back needs CAP_SYS_NICE (root); without it the peers
+stay at +10 and the launcher says so once.
 """
 
 import os
@@ -43,6 +48,8 @@ KILL_WAIT_S = 1.0
 STOP_DEADLINE_S = MAIN_GRACE_S + SIGTERM_GRACE_S + KILL_WAIT_S
 # Niceness added to the peers of the main node (0: same priority as the main node).
 PEER_NICENESS = 10
+# What the main node prints once its graph is up (aurora_node's "graph ready; ...").
+READY_MARK = 'graph ready'
 # How often wait() looks at the peers and the stop request.
 WAIT_POLL_S = 0.1
 
@@ -95,12 +102,32 @@ def _lower_priority(pid, niceness):
         pass   # gone already, or not allowed: it runs at our priority
 
 
+def _descendants(pid):
+    """Return the pids of every descendant of ``pid`` (Linux /proc; [] elsewhere)."""
+    found, todo = [], [pid]
+    while todo:
+        parent = todo.pop()
+        try:
+            with open(f'/proc/{parent}/task/{parent}/children') as stream:
+                children = [int(child) for child in stream.read().split()]
+        except OSError:
+            children = []
+        found += children
+        todo += children
+    return found
+
+
 class ProcessGraph:
     """A set of node processes that start together and always stop together."""
 
     def __init__(self, commands, env=None, sink=None, main=MAIN_NODE,
-                 peer_niceness=None):
-        """``commands`` maps node name -> argv; ``sink(line)`` receives their output."""
+                 peer_niceness=None, respawn=None):
+        """
+        ``commands`` maps node name -> argv; ``sink(line)`` receives their output.
+
+        ``respawn`` maps a peer's name -> how many times it is restarted when
+        it dies (as launch's ``respawn``); past that, its death stops the graph.
+        """
         self.commands = dict(commands)
         self.env = child_environment(env)
         self.sink = sink or (lambda line: print(line, flush=True))
@@ -109,27 +136,69 @@ class ProcessGraph:
         self.hurry = None        # callable: True once a second stop request came
         self.processes = {}
         self._threads = []
+        self.respawns_left = dict(respawn or {})
+        self.stopping = False
+        self.ready = False       # the main node reported ready: peers run at our priority
 
     def start(self):
         """Start every node (the main node last, so its peers are up first)."""
         order = sorted(self.commands, key=lambda name: name == self.main)
         for name in order:
-            process = subprocess.Popen(
-                self.commands[name], env=self.env, stdout=subprocess.PIPE,
-                stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, process_group=0)
-            self.processes[name] = process
-            if name != self.main and self.peer_niceness:
-                _lower_priority(process.pid, self.peer_niceness)
-            self.sink(f'[raed cell] started {name} (pid {process.pid})')
-            thread = threading.Thread(target=self._pump, args=(name, process), daemon=True)
-            thread.start()
-            self._threads.append(thread)
+            self._start_one(name)
         return self
+
+    def _start_one(self, name):
+        process = subprocess.Popen(
+            self.commands[name], env=self.env, stdout=subprocess.PIPE,
+            stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, process_group=0)
+        self.processes[name] = process
+        if name != self.main and self.peer_niceness and not self.ready:
+            _lower_priority(process.pid, self.peer_niceness)
+        self.sink(f'[raed cell] started {name} (pid {process.pid})')
+        thread = threading.Thread(target=self._pump, args=(name, process), daemon=True)
+        thread.start()
+        self._threads.append(thread)
+
+    def _respawn(self, name):
+        """Restart a peer that died, if it has respawns left; return True when it did."""
+        left = self.respawns_left.get(name, 0)
+        if left <= 0 or self.stopping:
+            return False
+        self.respawns_left[name] = left - 1
+        self.sink(f'[raed cell] {describe_exit(name, self.processes[name].returncode)}; '
+                  f'respawning it ({left - 1} respawn(s) left)')
+        self._start_one(name)
+        return True
 
     def _pump(self, name, process):
         for raw in iter(process.stdout.readline, b''):
-            self.sink(f'[{name}] {raw.decode(errors="replace").rstrip()}')
+            line = raw.decode(errors='replace').rstrip()
+            self.sink(f'[{name}] {line}')
+            if name == self.main and not self.ready and READY_MARK in line:
+                self._restore_peers()
         process.stdout.close()
+
+    def _restore_peers(self):
+        """Give the peers and their workers our niceness back (the main node is ready)."""
+        self.ready = True
+        if not self.peer_niceness:
+            return
+        ours = os.getpriority(os.PRIO_PROCESS, 0)
+        refused = 0
+        for name, process in list(self.processes.items()):
+            if name == self.main:
+                continue
+            for pid in [process.pid] + _descendants(process.pid):
+                try:
+                    os.setpriority(os.PRIO_PROCESS, pid, ours)
+                except PermissionError:
+                    refused += 1
+                except OSError:
+                    pass   # gone already
+        if refused:
+            self.sink(f'[raed cell] could not give the peers their priority back '
+                      f'({refused} processes; needs CAP_SYS_NICE): they stay at '
+                      f'+{self.peer_niceness}')
 
     def wait(self, timeout_s=None, stop=None):
         """
@@ -148,6 +217,8 @@ class ProcessGraph:
                 pass
             for name, process in self.processes.items():
                 if name != self.main and process.poll() is not None:
+                    if self._respawn(name):
+                        continue
                     self.sink(f'[raed cell] {describe_exit(name, process.returncode)}; '
                               'stopping the graph')
                     return 1
@@ -167,6 +238,7 @@ class ProcessGraph:
         grace periods.
         """
         hurry = hurry or (lambda: False)
+        self.stopping = True
         names = sorted(self.processes, key=lambda name: name != self.main)
         stages = [(names, signal.SIGINT, MAIN_GRACE_S),
                   (names, signal.SIGTERM, SIGTERM_GRACE_S),
