@@ -9,6 +9,12 @@ paced by their receive times: ``--rate 2`` twice as fast, ``--rate 0`` as
 fast as possible. So RViz / Foxglove or an analysis node can be driven from
 a recording. ``--wait-subscribers S`` waits up to S seconds for a subscriber
 on every replayed topic before the first message.
+
+One exception to "exactly as recorded": commands of a run with several
+simulators carry the name of the simulator they were sent to in
+``header.frame_id`` (README "More machines"), and a live simulator of
+another name ignores them. So controller commands are replayed with an
+empty frame_id (any simulator takes them) unless ``--keep-addresses``.
 """
 
 import sys
@@ -30,6 +36,9 @@ def add_arguments(parser):
                         help='replay only these topics (relative or absolute names)')
     parser.add_argument('--wait-subscribers', type=float, default=0.0, metavar='S',
                         help='wait up to S seconds for a subscriber on every topic first')
+    parser.add_argument('--keep-addresses', action='store_true',
+                        help="keep the simulator names in the commands' frame_id (by default "
+                             'cleared, so any live simulator takes a replayed command)')
 
 
 def qos_entries(offered):
@@ -60,6 +69,25 @@ def replay_qos(offered):
                                   else DurabilityPolicy.VOLATILE))
 
 
+def unaddressed(data):
+    """Return a serialized JointState command with an empty frame_id (any simulator)."""
+    from raed_ros.nodes import wire
+    message = wire.deserialize(data, wire.JOINT_STATE)
+    if not message.header.frame_id:
+        return data
+    message.header.frame_id = ''
+    return wire.serialize(message, wire.JOINT_STATE)
+
+
+def _command_topics(bag, topics):
+    # The graph's command topics, in whatever namespace the run had.
+    from raed_ros.nodes import topics as graph_topics
+    from raed_ros.nodes import wire
+    names = {graph_topics.CONTROLLER_TARGETS, graph_topics.CLEAN_TARGETS}
+    return {t for t in topics if t.rsplit('/', 1)[-1] in names
+            and bag.topics[t].msgtype == wire.JOINT_STATE}
+
+
 def _selected(bag, wanted):
     if not wanted:
         return list(bag.topics)
@@ -71,7 +99,7 @@ def _selected(bag, wanted):
     return [t for t in bag.topics if t in names]
 
 
-def replay(bag, node, executor, topics, rate, wait_s, stop):
+def replay(bag, node, executor, topics, rate, wait_s, stop, keep_addresses=False):
     """Publish the bag's messages on ``node``; return how many were published."""
     from raed_ros.nodes import runtime
     from raed_ros.nodes.recorder_node import message_class
@@ -81,6 +109,7 @@ def replay(bag, node, executor, topics, rate, wait_s, stop):
     if wait_s > 0:
         runtime.spin_until(executor, lambda: all(p.get_subscription_count() > 0
                                                  for p in publishers.values()), stop, wait_s)
+    readdress = set() if keep_addresses else _command_topics(bag, topics)
     published, first, start = 0, None, time.monotonic()
     for topic, stamp, data in bag.messages(topics):
         if stop:
@@ -91,7 +120,7 @@ def replay(bag, node, executor, topics, rate, wait_s, stop):
             due = start + (stamp - first) / 1e9 / rate
             while not stop and time.monotonic() < due:
                 time.sleep(min(0.05, max(0.0, due - time.monotonic())))
-        publishers[topic].publish(data)
+        publishers[topic].publish(unaddressed(data) if topic in readdress else data)
         published += 1
     from rclpy.duration import Duration
     for publisher in publishers.values():
@@ -114,7 +143,8 @@ def main(args):
     node = rclpy.create_node('raed_replay')
     executor.add_node(node)
     try:
-        count = replay(bag, node, executor, topics, args.rate, args.wait_subscribers, stop)
+        count = replay(bag, node, executor, topics, args.rate, args.wait_subscribers, stop,
+                       keep_addresses=args.keep_addresses)
         print(f'raed replay: {count} message(s) on {len(topics)} topic(s) from {bag.path}',
               flush=True)
     finally:
