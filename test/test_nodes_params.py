@@ -106,3 +106,14 @@ def wait_for(predicate, what, timeout_s=10.0):
         if time.monotonic() > deadline:
             pytest.fail(f'timed out waiting for {what}')
         time.sleep(0.01)
+
+
+@pytest.mark.ros
+def test_a_node_given_a_wrong_type_exits_with_one_line_and_no_traceback(ros_world):
+    graph = ros_world.launch({'simulator_node': node_command('simulator_node', {
+        'scenario': 'air_hockey', 'workers': 1, 'chunk_size': 2.5})}, main='simulator_node')
+    assert graph.wait(90) == 2
+    ros_world.spin_until(
+        lambda: ros_world.log_contains('parameter chunk_size: expected an integer, got a float'),
+        10, 'the refusal line')
+    assert not ros_world.log_contains('Traceback')

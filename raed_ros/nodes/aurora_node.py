@@ -214,7 +214,7 @@ def main(args=None):
     """Run the AURORA node; exit 0 when the run is complete or stopped cleanly."""
     from raed_ros.aurora import runner
     stop, executor = runtime.start(args)
-    node = AuroraNode(executor, stop)
+    node = runtime.create_or_refuse(AuroraNode, executor, stop)
     executor.add_node(node)
     logger = node.get_logger()
     recorder = partial_recorder(node)

@@ -71,7 +71,7 @@ class DistractionNode(Node):
 def main(args=None):
     """Run the node until SIGINT / SIGTERM."""
     stop, executor = runtime.start(args)
-    node = DistractionNode()
+    node = runtime.create_or_refuse(DistractionNode)
     executor.add_node(node)
     try:
         while not stop:

@@ -501,7 +501,7 @@ class EpisodeBridgeNode(Node):
 def main(args=None):
     """Run the bridge until SIGINT / SIGTERM."""
     stop, executor = runtime.start(args)
-    node = EpisodeBridgeNode()
+    node = runtime.create_or_refuse(EpisodeBridgeNode)
     executor.add_node(node)
     try:
         while not stop:

@@ -223,7 +223,7 @@ def serve(node, executor, stop):
 def main(args=None):
     """Run the stand-in cell until SIGINT / SIGTERM."""
     stop, executor = runtime.start(args)
-    node = LiveCellNode()
+    node = runtime.create_or_refuse(LiveCellNode)
     executor.add_node(node)
     try:
         serve(node, executor, stop)

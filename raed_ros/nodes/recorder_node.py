@@ -212,7 +212,7 @@ def main(args=None):
     """Record until SIGINT / SIGTERM, then close the bag; exit 0 (2 on bad parameters)."""
     stop, executor = runtime.start(args)
     try:
-        node = RecorderNode()
+        node = runtime.create_or_refuse(RecorderNode)
     except ValueError as error:
         print(f'recorder_node: {error}', file=sys.stderr)
         rclpy.shutdown()

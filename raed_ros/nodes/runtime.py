@@ -10,6 +10,7 @@ import array
 import contextlib
 import dataclasses
 import signal
+import sys
 import threading
 import time
 
@@ -122,6 +123,24 @@ def start(args):
     middleware.use_batch_profile()
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     return stop, SingleThreadedExecutor()
+
+
+def create_or_refuse(factory, *args):
+    """
+    Return ``factory(*args)``, a node; a refused parameter ends the process in one line.
+
+    A node validates its parameters while it is built and raises ValueError
+    naming the parameter (``parameter chunk_size: expected an integer, got a
+    float 2.5``): that line goes to stderr, rclpy is shut down and the process
+    exits with status 2, with no traceback.
+    """
+    try:
+        return factory(*args)
+    except ValueError as error:
+        print(f'{factory.__name__}: error: {error}', file=sys.stderr, flush=True)
+        if rclpy.ok():
+            rclpy.shutdown()
+        raise SystemExit(2) from None
 
 
 def finish(node, executor):

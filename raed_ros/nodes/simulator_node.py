@@ -356,7 +356,7 @@ class SimulatorNode(Node):
 def main(args=None):
     """Run the node until SIGINT / SIGTERM."""
     stop, executor = runtime.start(args)
-    node = SimulatorNode(stop)
+    node = runtime.create_or_refuse(SimulatorNode, stop)
     executor.add_node(node)
     try:
         node.settle(executor)
