@@ -211,12 +211,7 @@ class RecorderNode(Node):
 def main(args=None):
     """Record until SIGINT / SIGTERM, then close the bag; exit 0 (2 on bad parameters)."""
     stop, executor = runtime.start(args)
-    try:
-        node = runtime.create_or_refuse(RecorderNode)
-    except ValueError as error:
-        print(f'recorder_node: {error}', file=sys.stderr)
-        rclpy.shutdown()
-        return 2
+    node = runtime.create_or_refuse(RecorderNode)   # bad parameters: one line, exit 2
     executor.add_node(node)
     try:
         node.subscribe_commands(executor, stop)
