@@ -64,12 +64,14 @@ def test_replay_of_a_missing_topic_says_so(tmp_path, capsys):
 
 def test_a_command_addressed_to_a_simulator_is_replayed_for_any_simulator():
     from raed_ros.nodes import convert, replay, wire
-    from raed_ros.nodes.episode_client import addressed_command_bytes
     controller = [0.1, 0.5, 0.9, 0.3]
     plain = convert.controller_to_joint_state_bytes(controller, 7)
     assert replay.unaddressed(plain) == plain
-    addressed = addressed_command_bytes(controller, 7, 'simulator_node#host:42')
+    addressed = convert.controller_to_joint_state_bytes(controller, 7,
+                                                        frame_id='simulator_node#host:42')
     assert wire.read_joint_state(addressed).header.frame_id == 'simulator_node#host:42'
+    # the fast path's bytes are the serializer's, frame_id and all
+    assert wire.serialize(wire.read_joint_state(addressed), wire.JOINT_STATE) == addressed
     cleared = wire.read_joint_state(replay.unaddressed(addressed))
     assert cleared.header.frame_id == ''
     assert convert.stamp_episode(cleared.header.stamp) == 7

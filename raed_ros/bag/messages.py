@@ -14,6 +14,7 @@ import numpy as np
 from raed_ros import paper
 from raed_ros.bag import graph
 from raed_ros.bag.writer import typestore
+from raed_ros.nodes import image_layout
 
 NANOSECONDS = 10 ** 9
 _FLOAT64, _INT32, _UINT8, _UINT32, _FLOAT32 = 8, 5, 2, 6, 7
@@ -54,21 +55,8 @@ def angles_to_controller(angles):
 def image(data):
     """Return ``(episode_id, observation (40, 40) float32)`` of an observation Image."""
     msg = deserialize(data, graph.IMAGE)
-    if (msg.height, msg.width) != paper.OBSERVATION_SHAPE:
-        raise ValueError(f'Image is {msg.height}x{msg.width}')
-    pixels = np.asarray(msg.data, dtype=np.uint8)
-    size = {'32FC1': 4, 'mono8': 1}.get(msg.encoding)
-    if size is None:
-        raise ValueError(f'Image encoding {msg.encoding!r}')
-    if msg.step < msg.width * size or len(pixels) != msg.step * msg.height:
-        raise ValueError('Image step / data length do not fit')
-    pixels = np.ascontiguousarray(pixels.reshape(msg.height, msg.step)[:, :msg.width * size])
-    if msg.encoding == 'mono8':
-        observation = pixels.reshape(paper.OBSERVATION_SHAPE).astype(np.float32)
-        observation /= np.float32(255.0)
-    else:
-        dtype = '>f4' if msg.is_bigendian else '<f4'
-        observation = pixels.view(dtype).reshape(paper.OBSERVATION_SHAPE).astype(np.float32)
+    observation = image_layout.observation(msg.height, msg.width, msg.encoding,
+                                           msg.is_bigendian, msg.step, msg.data)
     return stamp_id(msg.header.stamp), observation
 
 

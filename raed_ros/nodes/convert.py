@@ -28,13 +28,13 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from raed_ros import paper
-from raed_ros.nodes import wire
+from raed_ros.nodes import image_layout, wire
 from sensor_msgs.msg import Image, JointState, PointCloud2, PointField
 
 NANOSECONDS = 1_000_000_000
 MAX_EPISODE_ID = (2 ** 31) * NANOSECONDS - 1   # builtin_interfaces/Time.sec is int32
-OBSERVATION_ENCODINGS = ('32FC1', 'mono8')
-_BYTES_PER_PIXEL = {'32FC1': 4, 'mono8': 1}
+OBSERVATION_ENCODINGS = image_layout.OBSERVATION_ENCODINGS
+_BYTES_PER_PIXEL = image_layout.BYTES_PER_PIXEL
 _ONE_F32_BITS = int(np.float32(1.0).view(np.uint32))
 # Distraction verdicts ride on a DiagnosticArray: a status of the batch name
 # holds several episodes (key: episode id, value: JSON or none); one of the
@@ -157,12 +157,17 @@ def controller_to_joint_state(controller, episode_id):
     return msg
 
 
-def controller_to_joint_state_bytes(controller, episode_id):
-    """Return :func:`controller_to_joint_state` serialized (what the nodes publish)."""
+def controller_to_joint_state_bytes(controller, episode_id, frame_id=''):
+    """
+    Return :func:`controller_to_joint_state` serialized (what the nodes publish).
+
+    ``frame_id`` addresses the command to one simulator by its name (several
+    simulators pull work, README "More machines"); empty: any simulator.
+    """
     controller = np.asarray(controller, dtype=np.float64)
     names = _JOINT_NAMES.get(controller.size) or joint_names(controller.size)
     return wire.joint_state(_wire_stamp(episode_id), names,
-                            controller_to_angles(controller).astype('<f8').tobytes())
+                            controller_to_angles(controller).astype('<f8').tobytes(), frame_id)
 
 
 @wire.decoder
@@ -241,25 +246,9 @@ def image_to_observation(msg):
     """Decode an observation Image (typed or serialized); return ``(episode_id, (40, 40))``."""
     if isinstance(msg, (bytes, bytearray, memoryview)):
         msg = wire.read_image(msg)
-    if (msg.height, msg.width) != paper.OBSERVATION_SHAPE:
-        raise ValueError(f'Image is {msg.height}x{msg.width}, expected '
-                         f'{paper.OBSERVATION_SHAPE[0]}x{paper.OBSERVATION_SHAPE[1]}')
-    if msg.encoding not in OBSERVATION_ENCODINGS:
-        raise ValueError(f'Image encoding {msg.encoding!r}, expected one of '
-                         f'{OBSERVATION_ENCODINGS}')
-    row_bytes = msg.width * _BYTES_PER_PIXEL[msg.encoding]
-    if msg.step < row_bytes or len(msg.data) != msg.step * msg.height:
-        raise ValueError(f'Image step {msg.step} / {len(msg.data)} bytes do not fit '
-                         f'{msg.height}x{msg.width} {msg.encoding}')
-    pixels = np.frombuffer(msg.data, dtype=np.uint8)
-    if msg.step != row_bytes:
-        pixels = np.ascontiguousarray(pixels.reshape(msg.height, msg.step)[:, :row_bytes])
-    if msg.encoding == 'mono8':
-        observation = pixels.reshape(paper.OBSERVATION_SHAPE).astype(np.float32)
-        observation /= np.float32(255.0)
-    else:
-        dtype = '>f4' if msg.is_bigendian else '<f4'
-        observation = pixels.view(dtype).reshape(paper.OBSERVATION_SHAPE).astype(np.float32)
+    observation = image_layout.observation(msg.height, msg.width, msg.encoding,
+                                           msg.is_bigendian, msg.step, msg.data)
+    if msg.encoding == '32FC1':
         # One pass: as uint32, the floats in [+0, 1] are exactly those <= 1.0's
         # bits (negatives, -0.0 included, NaN and inf are above), so only a
         # failing image pays for the detailed check (which lets -0.0 through).

@@ -37,7 +37,7 @@ import dataclasses
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
-from raed_ros.nodes import convert, qos, runtime, topics, wire, work_pool
+from raed_ros.nodes import convert, qos, runtime, topics, work_pool
 from sensor_msgs.msg import Image, JointState, PointCloud2
 
 # Episode ids of distraction-free re-evaluations start here, far above any id
@@ -49,23 +49,6 @@ CLEAN_EPISODE_IDS = 10 ** 15
 WORK_REQUEST_WAIT_S = 2.0
 # With episodes to send and no simulator alive, a line this often.
 LONELY_LOG_S = 10.0
-
-
-def addressed_command_bytes(controller, episode_id, simulator):
-    """Return a command serialized for ``simulator`` only (its name as frame_id)."""
-    if not simulator:
-        return convert.controller_to_joint_state_bytes(controller, episode_id)
-    import numpy as np
-    controller = np.asarray(controller, dtype=np.float64)
-    types = wire.TYPESTORE.types
-    stamp = types['builtin_interfaces/msg/Time'](sec=episode_id // 10 ** 9,
-                                                 nanosec=episode_id % 10 ** 9)
-    message = types[wire.JOINT_STATE](
-        header=types[wire.HEADER](stamp=stamp, frame_id=simulator),
-        name=list(convert.joint_names(controller.size)),
-        position=convert.controller_to_angles(controller).astype(np.float64),
-        velocity=np.zeros(0), effort=np.zeros(0))
-    return wire.serialize(message, wire.JOINT_STATE)
 
 
 class _Progress:
@@ -341,8 +324,8 @@ class EpisodeClient:
         shares = collections.Counter()    # episodes handed to each simulator (node name)
 
         def send(episode_id, simulator):
-            publisher.publish(addressed_command_bytes(controllers[episode_id], episode_id,
-                                                      simulator.identity))
+            publisher.publish(convert.controller_to_joint_state_bytes(
+                controllers[episode_id], episode_id, frame_id=simulator.identity))
             sends[episode_id] += 1
 
         def step():

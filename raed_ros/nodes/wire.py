@@ -278,26 +278,28 @@ def _fill(size, high):
 # through the serializer alone and 12.7 / 16.9 us through rclpy. One goes out
 # per episode and two nodes read it (docs/DESIGN.md, "The codec").
 
-@functools.lru_cache(maxsize=16)
-def _joint_state_template(names):
+@functools.lru_cache(maxsize=64)
+def _joint_state_template(names, frame_id):
     import numpy as np
     sizes = (_TIME.size, 8 * len(names))
 
     def build(high):
         return _TYPES[JOINT_STATE](
-            header=_header(_TIME.unpack(_fill(_TIME.size, high)), ''), name=list(names),
+            header=_header(_TIME.unpack(_fill(_TIME.size, high)), frame_id), name=list(names),
             position=np.frombuffer(_fill(sizes[1], high), dtype='<f8'),
             velocity=np.zeros(0), effort=np.zeros(0))
     return _Template(JOINT_STATE, build, sizes), sizes, struct.Struct(f'<{len(names)}d')
 
 
-def joint_state(stamp, names, positions):
+def joint_state(stamp, names, positions, frame_id=''):
     """
     Serialize a JointState with ``names`` and ``positions`` (bytes of float64).
 
-    ``stamp`` is ``(sec, nanosec)``; frame_id, velocity and effort stay empty.
+    ``stamp`` is ``(sec, nanosec)``; velocity and effort stay empty. A command
+    addressed to one simulator carries its name as ``frame_id`` (one template
+    per name: a graph has a few simulators).
     """
-    template, sizes, _ = _joint_state_template(tuple(names))
+    template, sizes, _ = _joint_state_template(tuple(names), frame_id)
     if len(positions) != sizes[1]:
         raise ValueError(f'{len(names)} names but {len(positions) // 8} positions')
     return template.write((_TIME.pack(*stamp), positions))
@@ -319,7 +321,7 @@ def joint_state_positions(data, names):
     that layout byte for byte, but for stamp and positions, read at fixed
     offsets; anything else (None) goes to :func:`read_joint_state`.
     """
-    template, sizes, positions = _joint_state_template(tuple(names))
+    template, sizes, positions = _joint_state_template(tuple(names), '')
     if not isinstance(data, bytes) or not template.matches(data, sizes):
         return None
     stamp_at, positions_at = template.offsets
