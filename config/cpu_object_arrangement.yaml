@@ -14,8 +14,12 @@
 # per sample on this CPU, each 10x larger), the decoder's output bias started
 # at the mean pixel, and no early stopping (within a 10-epoch cap Table 4's
 # 5-epoch rule fires on validation noise; the cap is the stopping rule).
-# L follows each retrained BD space's scale (aurora.l_rescale_on_training):
-# 60 iterations are too few for the per-iteration control to catch up.
+# After each training L is the largest value at which the rebuild keeps
+# min(N, target) members (aurora.l_keep_size_on_training, issue 15): a retrained
+# encoder moves members relative to each other, so L taken from the old space's
+# scale (aurora.l_rescale_on_training, the earlier preset, still set as the
+# fallback) dropped 9-46% of the collection at every training, and RAED's never
+# reached its target in 60 iterations (docs/AURORA.md, "L").
 /**:
   ros__parameters:
     scenario: object_arrangement
@@ -24,6 +28,7 @@
       target_size: 1000
       l_alpha: 4.0e-05
       l_rescale_on_training: true
+      l_keep_size_on_training: true
     training:
       max_train_samples: 512
       max_epochs: 10

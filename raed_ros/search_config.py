@@ -54,6 +54,16 @@ class AuroraConfig:
     # 60 does not have them and its collections drift far from the target.
     # QDax's AURORA gets the same effect by normalising the latents after training.
     l_rescale_on_training: bool = False
+    # Not in the paper: size-keeping L after training. L is set to the largest value
+    # at which the rebuild keeps min(N, N_target) of the N members (bisection,
+    # threshold.size_keeping_threshold; overrides l_rescale_on_training). Why: a
+    # collection is a packing at L in the old BD space; a retrained encoder moves the
+    # members relative to each other, not only in scale, so a rebuild at any L taken
+    # from the old packing drops many of them. Measured at the CPU preset (air hockey,
+    # p = 0, seed 100): with l_rescale_on_training RAED lost 14-46% at each training and
+    # ended at 514 of a target of 1000, the AE lost 9-27%; with this option both
+    # reach the target at iteration 20 and keep it at every training.
+    l_keep_size_on_training: bool = False
     # Run bookkeeping (not in the paper): checkpoint and metric cadence in iterations.
     checkpoint_every: int = 10
     # Metrics need a distraction-free re-evaluation of new members (see

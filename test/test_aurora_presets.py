@@ -46,7 +46,7 @@ def test_cpu_presets_reduce_the_budget_but_keep_the_operators(scenario):
     assert config.training.max_train_samples is not None
     # The presets' training is made to learn within its cap (docs/RESULTS.md).
     assert config.training.max_epochs <= 20 and config.training.init_output_bias
-    assert aurora.l_rescale_on_training
+    assert aurora.l_rescale_on_training and aurora.l_keep_size_on_training
 
 
 @pytest.mark.parametrize('name, gain', [

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from raed_ros.aurora import Aurora, AuroraConfig, checkpoint
+from raed_ros.aurora import Aurora, AuroraConfig, checkpoint, threshold
+from raed_ros.aurora.collection import rebuild_mask
 from raed_ros.aurora.search import is_training_iteration
 
 
@@ -169,6 +170,85 @@ def test_l_follows_a_retrained_bd_scale_when_asked():
     assert kept == same_kept
     assert ratio == pytest.approx(0.1 * same_ratio)
     assert collapsed < 0.5 * kept
+
+
+class FoldingProjection(PrincipalComponents):
+    """
+    A fixed random projection that each training folds in two along its first axis.
+
+    The toy task has few distinct images, so the folds drop few members here; the
+    geometry test below is the one that shows why L must be chosen by size.
+    """
+
+    def __init__(self, seed=0):
+        """Start from the random projection, unfolded."""
+        super().__init__(seed)
+        self.folds = []
+
+    def fit(self, controllers, observations):
+        """Fold at the members' median: they move relative to each other, not in scale."""
+        self.folds.append(float(np.median(self.encode(controllers, observations)[:, 0])))
+        self.fitted_sizes.append(len(observations))
+        return {'samples': len(observations)}
+
+    def encode(self, controllers, observations):
+        """Project, then apply every fold so far."""
+        bds = super().encode(controllers, observations).astype(np.float64)
+        for fold in self.folds:
+            bds[:, 0] = np.abs(bds[:, 0] - fold)
+        return bds.astype(np.float32)
+
+
+def _sizes_around_trainings(keep_size, target_size):
+    config = AuroraConfig(batch_size=32, target_size=target_size, iterations=20,
+                          l_alpha=5e-6 * 8000 / 60, l_rescale_on_training=True,
+                          l_keep_size_on_training=keep_size)
+    search = Aurora('air_hockey', 'ae', seed=0, config=config,
+                    representation=FoldingProjection(0))
+    before, after = [], []
+    for _ in range(20):
+        size = len(search.collection)
+        report = step(search)
+        if report.trained:
+            before.append(size + report.added)
+            after.append(report.rebuild_kept)
+    return before, after
+
+
+def test_a_size_keeping_l_keeps_the_collection_through_a_training():
+    # The search: every rebuild keeps min(N, target) of its N members.
+    for target in (1000, 60, 40):
+        before, after = _sizes_around_trainings(keep_size=True, target_size=target)
+        assert all(min(b, target) <= a <= min(b, target) + 2 for b, a in zip(before, after))
+
+
+def test_a_rescaled_l_cannot_undo_a_fold_and_the_size_keeping_l_does():
+    # A packing at L = 1 (a grid), then folded in two: the BD cloud's spread halves
+    # along one axis, members from both halves land on each other.
+    grid = np.stack(np.meshgrid(np.arange(20.0), np.arange(20.0)), -1).reshape(-1, 2) * 1.01
+    folded = grid + np.random.default_rng(0).uniform(-0.05, 0.05, grid.shape)
+    folded[:, 0] = np.abs(folded[:, 0] - 9.6)
+    control = threshold.AdaptiveThreshold()
+    for target in (1000, 300):
+        config = AuroraConfig(target_size=target, l_rescale_on_training=True)
+        rescaled = control.after_training(1.0, grid, folded, config)
+        kept = rebuild_mask(folded, control.rebuild_threshold(rescaled, config)).sum()
+        assert kept < 0.9 * min(len(grid), target)
+        config = AuroraConfig(target_size=target, l_rescale_on_training=True,
+                              l_keep_size_on_training=True)
+        keeping = control.after_training(1.0, grid, folded, config)
+        kept = rebuild_mask(folded, control.rebuild_threshold(keeping, config)).sum()
+        assert min(len(grid), target) <= kept <= min(len(grid), target) + 5
+
+
+def test_the_size_keeping_l_is_the_largest_that_keeps_the_members():
+    bds = np.random.default_rng(3).normal(size=(300, 2))
+    for keep in (1, 20, 150, 299):
+        found = threshold.size_keeping_threshold(bds, keep)
+        assert rebuild_mask(bds, found).sum() >= keep
+        assert rebuild_mask(bds, found * (1 + 1e-6)).sum() < keep or keep == 1
+    duplicates = np.zeros((5, 2))
+    assert threshold.size_keeping_threshold(duplicates, 3) == 0.0
 
 
 def test_bad_results_are_rejected_with_reasons_and_nothing_is_lost():

@@ -235,7 +235,8 @@ class RunRecorder:
                                                    search.last_training)}
         summary.update({k: (None if isinstance(v, float) and math.isnan(v) else v)
                         for k, v in values.items()})
-        summary['convergence'] = convergence_of(self.path('metrics'))
+        summary['convergence'] = convergence_of(self.path('metrics'),
+                                                search.config.target_size)
         summary['converged'] = summary['convergence']['converged']
         text = json.dumps(summary, indent=2) + '\n'
         checkpoint.atomic_write(self.path('summary'), lambda s: s.write(text.encode()))
@@ -269,11 +270,33 @@ def read_curves(metrics_path):
     return curves
 
 
-def convergence_of(metrics_path):
-    """Return :func:`metrics.convergence` of a run's diversity and collection size."""
+def convergence_of(metrics_path, target_size=None):
+    """
+    Return :func:`metrics.convergence` of a run's diversity and collection size.
+
+    Both curves are taken at the iterations where the metrics were measured.
+    The size between them is a sawtooth by design (each training rebuilds the
+    collection, which then grows until the next), so its per-iteration values
+    say how the L control oscillates, not whether the run has settled; that
+    oscillation is reported apart: with ``target_size``, ``collection_size_band``
+    is the smallest and largest size over the convergence window relative to
+    the target (issue 15's "within 20% of the target").
+    """
     curves = read_curves(metrics_path)
-    return metrics.convergence(curves['iteration'],
-                               {k: curves.get(k, []) for k in metrics.CURVE_KEYS})
+    measured = [v is not None for v in curves.get('diversity', [])]
+    sampled = {k: curves.get(k, []) for k in metrics.CURVE_KEYS}
+    if any(measured) and 'collection_size' in sampled:
+        sampled['collection_size'] = [v if m else None for v, m
+                                      in zip(sampled['collection_size'], measured)]
+    result = metrics.convergence(curves['iteration'], sampled)
+    sizes = curves.get('collection_size')
+    if target_size and sizes and result['window'] is not None:
+        inside = [v for i, v in zip(curves['iteration'], sizes)
+                  if v is not None and i >= result['window'][0]]
+        if inside:
+            result['collection_size_band'] = [round(min(inside) / target_size, 4),
+                                              round(max(inside) / target_size, 4)]
+    return result
 
 
 def cpu_description(cpuinfo_text):

@@ -224,7 +224,7 @@ class Aurora:
             trained, kept = True, len(self.collection)
         if self.threshold is not None:
             self.threshold = float(self.threshold_control.after_iteration(
-                self.threshold, len(self.collection), self.config))
+                self.threshold, self.collection.get('bds', np.zeros((0, 1))), self.config))
         self.iteration = batch.iteration
         self._pending = None
         total = time.perf_counter() - start

@@ -17,6 +17,8 @@ from typing import Protocol, runtime_checkable
 
 import numpy as np
 
+from raed_ros.aurora.collection import rebuild_mask
+
 # When all initial BDs coincide along some principal axis the box has no volume;
 # that axis then contributes this fraction of the largest extent (or 1 when every
 # BD is identical) so that L stays positive and the control loop can act.
@@ -85,6 +87,43 @@ def rescaled_threshold(threshold, old_bds, new_bds):
     return float(threshold * new / old)
 
 
+# Bisection steps for the size-keeping L: each halves the log-L bracket (about
+# 21 wide, from 1e-9 of the BDs' diagonal to all of it), so 30 steps resolve L
+# to a relative 2e-8, far below any distance that changes what the rebuild keeps.
+KEEP_SIZE_STEPS = 30
+
+
+def size_keeping_threshold(bds, keep):
+    """
+    Return the largest L found at which rebuilding ``bds`` keeps at least ``keep``.
+
+    Bisection on log L between the smallest and largest nonzero pairwise
+    distance scale, keeping the invariant "lower bound keeps >= keep, upper
+    bound keeps fewer" (the greedy rebuild's count is not strictly monotone in
+    L, so the answer is a bracket edge that satisfies it, not the supremum).
+    Returns 0.0 when even L = 0 keeps fewer (duplicate BDs).
+    """
+    bds = np.asarray(bds, dtype=np.float64)
+    keep = int(keep)
+    if keep <= 1 or len(bds) <= 1:
+        extent = float(np.ptp(bds, axis=0).max()) if len(bds) else 0.0
+        return extent if extent > 0.0 else 1.0
+    if int(rebuild_mask(bds, 0.0).sum()) < keep:
+        return 0.0
+    extents = np.ptp(bds, axis=0)
+    high = float(np.sqrt((extents ** 2).sum()))
+    low = high * 1e-9
+    if int(rebuild_mask(bds, low).sum()) < keep:
+        return 0.0
+    for _ in range(KEEP_SIZE_STEPS):
+        middle = float(np.sqrt(low * high))
+        if int(rebuild_mask(bds, middle).sum()) >= keep:
+            low = middle
+        else:
+            high = middle
+    return low
+
+
 def updated_threshold(threshold, size, target_size, alpha):
     """
     Return l * (1 + alpha (N - N_target)), the per-iteration size control.
@@ -110,8 +149,8 @@ class ThresholdControl(Protocol):
     def initial(self, bds, config):
         """Return L from the BDs of the initial controllers (Algorithm 1, line 3)."""
 
-    def after_iteration(self, threshold, size, config):
-        """Return L after an iteration that left the collection at ``size`` members."""
+    def after_iteration(self, threshold, bds, config):
+        """Return L after an iteration that left the collection with members' ``bds``."""
 
     def after_training(self, threshold, old_bds, new_bds, config):
         """Return L for the retrained BD space (the members' BDs before and after)."""
@@ -126,19 +165,27 @@ class AdaptiveThreshold:
 
     Initial L from the principal box, ``l *= 1 + alpha (N - N_target)`` every
     iteration, rescaled with the BD cloud after training when
-    ``l_rescale_on_training`` is set, and the rebuild at ``l (1 - eps)``.
+    ``l_rescale_on_training`` is set, and the rebuild at ``l (1 - eps)``. With
+    ``l_keep_size_on_training``, L is instead set after each training so that
+    the rebuild keeps ``min(N, N_target)`` members.
     """
 
     def initial(self, bds, config):
         """Return ``l_init_factor * (V / N_target) ** (1 / d)``."""
         return initial_threshold(bds, config.target_size, config.l_init_factor)
 
-    def after_iteration(self, threshold, size, config):
-        """Return the multiplicative size control's step."""
-        return updated_threshold(threshold, size, config.target_size, config.l_alpha)
+    def after_iteration(self, threshold, bds, config):
+        """Return the multiplicative size control's step (Algorithm 1, line 14)."""
+        return updated_threshold(threshold, len(bds), config.target_size, config.l_alpha)
 
     def after_training(self, threshold, old_bds, new_bds, config):
-        """Follow the BD cloud's new scale when ``l_rescale_on_training`` is set."""
+        """Keep the collection's size, or follow the BD cloud's new scale, if asked."""
+        if config.l_keep_size_on_training:
+            keep = min(len(new_bds), config.target_size)
+            rebuild_at = size_keeping_threshold(new_bds, keep)
+            if rebuild_at > 0.0:
+                return rebuild_at / (1.0 - config.l_rebuild_eps)
+            return threshold
         if config.l_rescale_on_training:
             return rescaled_threshold(threshold, old_bds, new_bds)
         return threshold
@@ -169,7 +216,7 @@ class FixedThreshold:
         """Return the fixed L."""
         return self.value
 
-    def after_iteration(self, threshold, size, config):
+    def after_iteration(self, threshold, bds, config):
         """Return the fixed L."""
         return self.value
 

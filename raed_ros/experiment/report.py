@@ -61,7 +61,8 @@ def cells_table(rows):
     header = ['method', 'p', 'runs', 'diversity', 'no-move %']
     header += ['not-both %'] if both else []
     header += ['diversity as happened', 'no-move % as happened', 'collection size',
-               'prediction error / mean image', 'iterations', 'converged', 'wall per run']
+               'size / target, last fifth', 'prediction error / mean image', 'iterations',
+               'converged', 'wall per run']
     lines = ['| ' + ' | '.join(header) + ' |', '|' + ' --- |' * len(header)]
     for method in figures.methods_in(rows):
         for level in sorted({r['level'] for r in rows if r['method'] == method}):
@@ -74,12 +75,22 @@ def cells_table(rows):
             cells += [_cell([r['diversity_as_happened'] for r in chosen]),
                       _cell([r['no_move_as_happened'] for r in chosen], 100.0, 2),
                       _cell([r['collection_size'] for r in chosen], digits=0),
+                      size_band_cell(chosen),
                       _cell([r.get('relative_prediction_error') for r in chosen], digits=2),
                       _cell([r['iterations'] for r in chosen], digits=0),
                       converged_cell(chosen),
                       format_duration(np.median([r['wall_s'] for r in chosen]))]
             lines.append('| ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
+
+
+def size_band_cell(rows):
+    """Return the smallest and largest size / target over the runs' last fifths."""
+    low = [r.get('size_band_low') for r in rows if r.get('size_band_low') is not None]
+    high = [r.get('size_band_high') for r in rows if r.get('size_band_high') is not None]
+    if not low or not high:
+        return '-'
+    return f'{min(low):.2f} - {max(high):.2f}'
 
 
 def converged_cell(rows):

@@ -20,8 +20,11 @@ METRIC_COLUMNS = METRICS + tuple(m + '_as_happened' for m in METRICS)
 # How the network trained (summary.json "precision"): part of a result, since the
 # fast path picks bfloat16 by itself on AMX / AVX512-BF16 CPUs.
 PRECISION_COLUMNS = ('device', 'dtype', 'threads', 'cpu_model', 'cpu_bf16')
-# Whether the run converged (raed_ros.aurora.metrics.convergence).
-CONVERGENCE_COLUMNS = ('converged', 'diversity_change', 'collection_size_change')
+# Whether the run converged (raed_ros.aurora.metrics.convergence), and the smallest /
+# largest collection size over its last fifth relative to the target (the L control's
+# band, raed_ros.aurora.recorder.convergence_of).
+CONVERGENCE_COLUMNS = ('converged', 'diversity_change', 'collection_size_change',
+                       'size_band_low', 'size_band_high')
 COLUMNS = (('scenario', 'method', 'level', 'rep', 'seed') + METRIC_COLUMNS
            + ('collection_size', 'iterations', 'wall_s', 'relative_prediction_error')
            + CONVERGENCE_COLUMNS + PRECISION_COLUMNS + ('run',))
@@ -55,9 +58,11 @@ def row_from_summary(name, summary):
     precision = summary.get('precision') or {}
     row.update({key: precision.get(key) for key in PRECISION_COLUMNS})
     convergence = summary.get('convergence') or {}
+    band = convergence.get('collection_size_band') or [None, None]
     row.update(converged=convergence.get('converged'),
                diversity_change=convergence.get('diversity_change'),
-               collection_size_change=convergence.get('collection_size_change'))
+               collection_size_change=convergence.get('collection_size_change'),
+               size_band_low=band[0], size_band_high=band[1])
     return row
 
 
@@ -99,7 +104,8 @@ def write_csv(rows, path):
 def read_csv(path):
     """Read summary.csv back, numbers as numbers, blanks as None."""
     numeric = set(METRIC_COLUMNS) | {'level', 'wall_s', 'relative_prediction_error',
-                                     'diversity_change', 'collection_size_change'}
+                                     'diversity_change', 'collection_size_change',
+                                     'size_band_low', 'size_band_high'}
     integers = {'rep', 'seed', 'collection_size', 'iterations', 'threads'}
     booleans = {'converged'}
     rows = []
