@@ -19,6 +19,8 @@ COMMANDS = {
     'calibrate': ('raed_ros.bridge.calibrate', 'find the table corners for episode_bridge_node'),
     'analyze': ('raed_ros.bag.analyze', 'rebuild a recorded run from its bag, offline (no ROS)'),
     'replay': ('raed_ros.nodes.replay', "republish a bag's messages on the live graph"),
+    'discovery-server': ('raed_ros.nodes.discovery_server',
+                         'a Fast DDS discovery server, for networks without multicast'),
 }
 BENCHMARKS = {
     'sim': ('raed_ros.bench.sim', 'episodes per second, batched vs one at a time'),
