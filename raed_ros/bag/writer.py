@@ -121,6 +121,14 @@ class BagWriter:
         self.counts[topic] += 1
         self._unflushed += 1
 
+    def write_batch(self, topic, messages):
+        """Append ``[(timestamp_ns, bytes)]`` of ``topic``, in order (a recorder's batch)."""
+        connection, write = self.connections[topic], self._writer.write
+        for timestamp_ns, data in messages:
+            write(connection, timestamp_ns, data)
+        self.counts[topic] += len(messages)
+        self._unflushed += len(messages)
+
     def maybe_flush(self):
         """Flush when ``flush_s`` passed since the last flush; return True if it did."""
         if time.monotonic() - self._last_flush < self.flush_s:

@@ -14,6 +14,15 @@ starts after the run did (the run directory already has iterations) or
 restarts (a bag exists: it writes ``bag.1`` ...) says so in ``custom_data``
 (``raed_ros.recording_start``). SIGINT / SIGTERM: it takes what is queued,
 closes the bag and exits 0.
+
+Recording shares the cores with the run it records, so every CPU-second it
+spends slows the run. It therefore does not wake up per message: every
+``POLL_S`` it takes each subscription's whole queue directly
+(:func:`raed_ros.nodes.runtime.take_batch`, ~10 us a message, where an
+executor wake-up costs ~1 ms) and writes it in one go, stamped with the
+middleware's receive time, so a message taken up to ``POLL_S`` late keeps
+the time it arrived. Nobody waits for the recorder, so the delay costs
+nothing; the executor runs once per flush, for QoS events and parameters.
 """
 
 import csv
@@ -48,6 +57,11 @@ LATCHED_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 IMPORT_WAIT_S = 120.0   # a stop before the run config was resolved waits this long for it
 SUBSCRIPTION_QOS = {'episode': qos.EPISODE, 'latched': LATCHED_ALL, 'sensor': qos.SENSOR}
+# Queues are taken this often. The KEEP_ALL queues hold any backlog; the opt-in camera
+# stream (KEEP_LAST 1024) holds 30 s of a 30 Hz camera.
+POLL_S = 0.05
+# At most this many messages of one topic per turn, then the next topic's.
+TAKE_ROUND = 256
 
 
 def message_class(msgtype):
@@ -121,6 +135,7 @@ class RecorderNode(Node):
         self._imports.start()
         self.types = {}
         self.subscriptions_ = []
+        self.takers = []   # (subscription, fully qualified topic)
         self.recorded = recorded
         for topic in recorded:
             if topic != topics.CONTROLLER_TARGETS:
@@ -133,9 +148,11 @@ class RecorderNode(Node):
         msgtype, profile = self.recorded[topic]
         name = self.resolve_topic_name(topic)
         self.types[name] = (msgtype, profile)
-        self.subscriptions_.append(self.create_subscription(
+        subscription = self.create_subscription(
             message_class(msgtype), topic, self._callback(name), SUBSCRIPTION_QOS[profile],
-            raw=True))
+            raw=True)
+        self.subscriptions_.append(subscription)
+        self.takers.append((subscription, name))
 
     def subscribe_commands(self, executor, stop):
         """
@@ -183,13 +200,29 @@ class RecorderNode(Node):
             resolved.to_parameters())})
 
     def _callback(self, name):
-        def record(data):
-            stamp = time.time_ns()
-            if name not in self.bag.connections:
-                self._add_connection(name)
-            self.bag.write(name, stamp, data)
-            self.received += 1
+        def record(data):   # the executor's path, while waiting for publishers
+            self._write(name, [(data, 0)])
         return record
+
+    def record_queued(self):
+        """Write every message queued on the subscriptions, topic by topic in turns."""
+        active = list(self.takers)
+        while active:
+            for taker in list(active):
+                subscription, name = taker
+                batch = runtime.take_batch(subscription, TAKE_ROUND)
+                if len(batch) < TAKE_ROUND:
+                    active.remove(taker)
+                if batch:
+                    self._write(name, batch)
+
+    def _write(self, name, batch):
+        """Write ``[(bytes, received_ns)]`` of topic ``name``; 0 stamps are now."""
+        if name not in self.bag.connections:
+            self._add_connection(name)
+        now = time.time_ns()
+        self.bag.write_batch(name, [(stamp or now, data) for data, stamp in batch])
+        self.received += len(batch)
 
     def _add_connection(self, name):
         msgtype, profile = self.types[name]
@@ -199,12 +232,13 @@ class RecorderNode(Node):
 
     def close(self):
         """Take what is still queued and complete the bag."""
-        runtime.drain(self.subscriptions_)
+        self.record_queued()
         if not self.run_config_resolved:
             self._imports.join(timeout=IMPORT_WAIT_S)
             self.resolve_run_config()
         self.bag.close()
-        self.get_logger().info(f'bag closed: {self.received} message(s), '
+        self.get_logger().info(f'bag closed: {self.received} message(s), recorder CPU '
+                               f'{time.process_time():.2f} s; '
                                + ', '.join(f'{t} {n}' for t, n in self.bag.counts.items()))
 
 
@@ -216,10 +250,12 @@ def main(args=None):
     try:
         node.subscribe_commands(executor, stop)
         while not stop:
-            runtime.spin_slice(executor, node.subscriptions_, timeout_s=runtime.SERVE_SLICE_S)
+            time.sleep(POLL_S)
+            node.record_queued()
             if not node.run_config_resolved and not node._imports.is_alive():
                 node.resolve_run_config()
-            node.bag.maybe_flush()
+            if node.bag.maybe_flush():
+                executor.spin_once(timeout_sec=0)   # QoS events, parameter services
         node.close()
     finally:
         runtime.finish(node, executor)

@@ -309,6 +309,26 @@ def take_message(subscription):
     return None if result is None else result[0]   # (message, message info)
 
 
+def take_batch(subscription, limit):
+    """
+    Return up to ``limit`` queued messages of ``subscription`` as ``(message, received_ns)``.
+
+    Like :func:`take_message`, under one hold of the handle: a recorder takes
+    a subscription's whole queue at once, ~10 us a message. ``received_ns``
+    is when the middleware received the message (system clock, ns; 0 where
+    the middleware does not say), so a message taken late keeps its time.
+    """
+    taken = []
+    with subscription.handle:
+        take = subscription.handle.take_message
+        for _ in range(limit):
+            result = take(subscription.msg_type, subscription.raw)
+            if result is None:
+                break
+            taken.append((result[0], result[1].get('received_timestamp') or 0))
+    return taken
+
+
 def parameter_overrides(node):
     """
     Return ``{name: Parameter}`` given to ``node`` (params file, ``-p``), declared or not.
