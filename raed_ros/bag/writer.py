@@ -12,10 +12,12 @@ a bag that never gets closed, into ``recording.json`` beside the storage file
 at open; :mod:`raed_ros.bag.reader` reads either.
 """
 
+import importlib.metadata
 import json
 import os
 import pathlib
 import subprocess
+import tempfile
 import time
 
 import raed_ros
@@ -29,6 +31,7 @@ SIDECAR = 'recording.json'
 FLUSH_S = 0.5
 BAG_FORMAT = 'raed_ros.bag/1'
 _TYPESTORE = None
+_DEFINITIONS = {}
 
 
 def typestore():
@@ -37,6 +40,40 @@ def typestore():
     if _TYPESTORE is None:
         _TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
     return _TYPESTORE
+
+
+def definitions_cache():
+    """Return the file caching message definitions for this rosbags version (a temp file)."""
+    rosbags_version = importlib.metadata.version('rosbags')
+    return pathlib.Path(tempfile.gettempdir()) / f'raed_ros_msgdefs_rosbags_{rosbags_version}.json'
+
+
+def message_definition(msgtype):
+    """
+    Return ``(msgdef, rihs01)`` of ``msgtype``: what rosbags writes for it in a bag.
+
+    Building the Jazzy type store imports rosbags' message modules of every
+    ROS release (~0.1 s of CPU), which a recorder would spend while the run
+    it records needs the cores. The four types the graph records are computed
+    from it once per rosbags version and kept in :func:`definitions_cache`; a
+    missing or unreadable cache is rebuilt from the type store.
+    """
+    if msgtype not in _DEFINITIONS:
+        cache = definitions_cache()
+        try:
+            _DEFINITIONS.update({name: tuple(pair) for name, pair in
+                                 json.loads(cache.read_text()).items()})
+        except (OSError, ValueError, TypeError, AttributeError):
+            pass
+    if msgtype not in _DEFINITIONS:
+        store = typestore()
+        _DEFINITIONS[msgtype] = (store.generate_msgdef(msgtype, ros_version=2)[0],
+                                 store.hash_rihs01(msgtype))
+        handle, temporary = tempfile.mkstemp(dir=cache.parent, suffix='.json')
+        with os.fdopen(handle, 'w') as stream:
+            json.dump(_DEFINITIONS, stream)
+        os.replace(temporary, cache)
+    return _DEFINITIONS[msgtype]
 
 
 def git_describe():
@@ -108,7 +145,8 @@ class BagWriter:
         """Register ``topic`` of ``msgtype`` with the QoS profiles its publishers offer."""
         if topic in self.connections:
             return self.connections[topic]
-        connection = self._writer.add_connection(topic, msgtype, typestore=typestore(),
+        msgdef, rihs01 = message_definition(msgtype)
+        connection = self._writer.add_connection(topic, msgtype, msgdef=msgdef, rihs01=rihs01,
                                                  serialization_format='cdr',
                                                  offered_qos_profiles=list(offered_qos))
         self.connections[topic] = connection
