@@ -26,8 +26,8 @@ from rosbags.typesys import get_typestore, Stores
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
 SIDECAR = 'recording.json'
-# Flushed this often; the recorder checks every 0.25 s (runtime.SERVE_SLICE_S), so a
-# kill loses at most 0.75 s of messages.
+# Flushed this often; the recorder takes its queues and checks every 0.2 s
+# (recorder_node.POLL_S), so a kill loses at most 0.7 s of messages.
 FLUSH_S = 0.5
 BAG_FORMAT = 'raed_ros.bag/1'
 _TYPESTORE = None

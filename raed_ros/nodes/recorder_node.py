@@ -22,7 +22,8 @@ spends slows the run. It therefore does not wake up per message: every
 executor wake-up costs ~1 ms) and writes it in one go, stamped with the
 middleware's receive time, so a message taken up to ``POLL_S`` late keeps
 the time it arrived. Nobody waits for the recorder, so the delay costs
-nothing; the executor runs once per flush, for QoS events and parameters.
+nothing, while every wake-up costs CPU (~0.3 ms on a busy machine); the
+executor runs every ``EXECUTOR_S``, for QoS events and parameter services.
 """
 
 import csv
@@ -58,8 +59,10 @@ LATCHED_ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1,
 IMPORT_WAIT_S = 120.0   # a stop before the run config was resolved waits this long for it
 SUBSCRIPTION_QOS = {'episode': qos.EPISODE, 'latched': LATCHED_ALL, 'sensor': qos.SENSOR}
 # Queues are taken this often. The KEEP_ALL queues hold any backlog; the opt-in camera
-# stream (KEEP_LAST 1024) holds 30 s of a 30 Hz camera.
-POLL_S = 0.05
+# stream (KEEP_LAST 1024) holds 30 s of a 30 Hz camera. A kill loses what arrived in
+# the last POLL_S + flush_s (0.7 s by default; crash safety asks for at most 1 s).
+POLL_S = 0.2
+EXECUTOR_S = 2.0   # a spin of the executor costs ~0.25 ms: not on every poll
 # At most this many messages of one topic per turn, then the next topic's.
 TAKE_ROUND = 256
 
@@ -249,13 +252,16 @@ def main(args=None):
     executor.add_node(node)
     try:
         node.subscribe_commands(executor, stop)
+        spun = time.monotonic()
         while not stop:
             time.sleep(POLL_S)
             node.record_queued()
             if not node.run_config_resolved and not node._imports.is_alive():
                 node.resolve_run_config()
-            if node.bag.maybe_flush():
+            node.bag.maybe_flush()
+            if time.monotonic() - spun >= EXECUTOR_S:
                 executor.spin_once(timeout_sec=0)   # QoS events, parameter services
+                spun = time.monotonic()
         node.close()
     finally:
         runtime.finish(node, executor)
