@@ -18,8 +18,8 @@ closes the bag and exits 0.
 Recording shares the cores with the run it records, so every CPU-second it
 spends slows the run. It therefore does not wake up per message: every
 ``POLL_S`` it takes each subscription's whole queue directly
-(:func:`raed_ros.nodes.runtime.take_batch`, ~10 us a message, where an
-executor wake-up costs ~1 ms) and writes it in one go, stamped with the
+(:func:`raed_ros.nodes.runtime.take_batch`, ~10 us a message, where the
+executor costs ~0.25 ms a wake-up) and writes it in one go, stamped with the
 middleware's receive time, so a message taken up to ``POLL_S`` late keeps
 the time it arrived. Nobody waits for the recorder, so the delay costs
 nothing, while every wake-up costs CPU (~0.3 ms on a busy machine); the

@@ -293,8 +293,9 @@ def drain(subscriptions, round_size=DRAIN_ROUND):
 
 
 # --- the rclpy internals the nodes use, in one place -----------------------------------
-# Both are private rclpy API (Jazzy, rclpy 7.1): test/test_nodes_params.py
-# fails when an rclpy upgrade changes them.
+# All three are private rclpy API (Jazzy, rclpy 7.1): test/test_nodes_params.py
+# (take_message, parameter_overrides) and test/test_bag_recorder.py (take_batch)
+# fail when an rclpy upgrade changes them.
 
 def take_message(subscription):
     """
