@@ -128,29 +128,48 @@ def test_raed_cell_respawns_its_only_simulator_and_completes_the_same_collection
 
 
 def test_peers_get_their_priority_back_once_the_main_node_is_ready(tmp_path):
+    # Niceness is per thread on Linux: the peer's threads made while it ran
+    # at +10 (the middleware's, a pool's) must get our priority back too.
     import time
     from raed_ros.nodes import launcher
     if os.geteuid() != 0:
         pytest.skip('giving priority back needs root (CAP_SYS_NICE)')
-    go = tmp_path / 'go'
+    go, lowered, threaded = tmp_path / 'go', tmp_path / 'lowered', tmp_path / 'threaded'
     main = [sys.executable, '-c',
             'import os, sys, time\n'
             f'while not os.path.exists({str(go)!r}): time.sleep(0.05)\n'
             f'print("{launcher.READY_MARK}; starting", flush=True)\n'
             'time.sleep(60)\n']
-    peer = [sys.executable, '-c', 'import time; time.sleep(60)']
+    peer = [sys.executable, '-c',
+            'import os, threading, time\n'
+            f'while not os.path.exists({str(lowered)!r}): time.sleep(0.05)\n'
+            'threading.Thread(target=time.sleep, args=(60,), daemon=True).start()\n'
+            f'open({str(threaded)!r}, "w").close()\n'
+            'time.sleep(60)\n']
+
+    def niceness(pid):
+        return sorted({os.getpriority(os.PRIO_PROCESS, int(tid))
+                       for tid in os.listdir(f'/proc/{pid}/task')})
+
+    def wait_for(condition):
+        deadline = time.monotonic() + 30
+        while not condition():
+            assert time.monotonic() < deadline, lines
+            time.sleep(0.05)
+
     lines = []
     with launcher.ProcessGraph({'simulator_node': peer, 'aurora_node': main},
                                sink=lines.append) as graph:
         peer_pid = graph.processes['simulator_node'].pid
         ours = os.getpriority(os.PRIO_PROCESS, 0)
-        assert os.getpriority(os.PRIO_PROCESS, peer_pid) == min(
-            ours + launcher.PEER_NICENESS, 19)
+        lowered_to = min(ours + launcher.PEER_NICENESS, 19)
+        assert os.getpriority(os.PRIO_PROCESS, peer_pid) == lowered_to
+        lowered.touch()
+        wait_for(threaded.exists)
+        assert len(os.listdir(f'/proc/{peer_pid}/task')) == 2
+        assert niceness(peer_pid) == [lowered_to]     # the new thread inherited +10
         go.touch()
-        deadline = time.monotonic() + 30
-        while os.getpriority(os.PRIO_PROCESS, peer_pid) != ours:
-            assert time.monotonic() < deadline, lines
-            time.sleep(0.05)
+        wait_for(lambda: niceness(peer_pid) == [ours])
 
 
 @pytest.mark.ros

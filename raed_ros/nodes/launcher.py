@@ -23,6 +23,15 @@ workers get our niceness back, since at +10 any competing process on the
 machine starved the part that does the work (the graph's overhead under
 load). Giving priority back needs CAP_SYS_NICE (root); without it the peers
 stay at +10 and the launcher says so once.
+
+Niceness on Linux belongs to each thread, not to the process: setpriority on
+a pid changes only the thread with that id, and a thread starts with its
+creator's. A peer is lowered right after it starts, so every thread it then
+makes (the middleware's receive and event threads, the pool's result thread)
+is at +10 too, and giving priority back must reach each thread of each peer
+and worker (``/proc/<pid>/task``). Restoring only the main threads left the
+threads that deliver the messages at +10: under load, and with two
+simulators busy on two cores, those waited behind every process at 0.
 """
 
 import os
@@ -93,13 +102,22 @@ def describe_exit(name, returncode):
     return f'{name} exited with status {returncode}'
 
 
-def _lower_priority(pid, niceness):
-    """Add ``niceness`` to a child's; its own children (workers) inherit it."""
+def _threads(pid):
+    """Return the thread ids of process ``pid`` (Linux /proc; just ``[pid]`` elsewhere)."""
     try:
-        current = os.getpriority(os.PRIO_PROCESS, pid)
-        os.setpriority(os.PRIO_PROCESS, pid, min(current + niceness, 19))
+        return [int(tid) for tid in os.listdir(f'/proc/{pid}/task')]
     except OSError:
-        pass   # gone already, or not allowed: it runs at our priority
+        return [pid]
+
+
+def _lower_priority(pid, niceness):
+    """Add ``niceness`` to each thread of a child; what it starts later inherits it."""
+    for tid in _threads(pid):
+        try:
+            current = os.getpriority(os.PRIO_PROCESS, tid)
+            os.setpriority(os.PRIO_PROCESS, tid, min(current + niceness, 19))
+        except OSError:
+            pass   # gone already, or not allowed: it runs at our priority
 
 
 def _descendants(pid):
@@ -179,7 +197,7 @@ class ProcessGraph:
         process.stdout.close()
 
     def _restore_peers(self):
-        """Give the peers and their workers our niceness back (the main node is ready)."""
+        """Give every thread of the peers and their workers our niceness back (main is ready)."""
         self.ready = True
         if not self.peer_niceness:
             return
@@ -189,15 +207,16 @@ class ProcessGraph:
             if name == self.main:
                 continue
             for pid in [process.pid] + _descendants(process.pid):
-                try:
-                    os.setpriority(os.PRIO_PROCESS, pid, ours)
-                except PermissionError:
-                    refused += 1
-                except OSError:
-                    pass   # gone already
+                for tid in _threads(pid):
+                    try:
+                        os.setpriority(os.PRIO_PROCESS, tid, ours)
+                    except PermissionError:
+                        refused += 1
+                    except OSError:
+                        pass   # gone already
         if refused:
             self.sink(f'[raed cell] could not give the peers their priority back '
-                      f'({refused} processes; needs CAP_SYS_NICE): they stay at '
+                      f'({refused} threads; needs CAP_SYS_NICE): they stay at '
                       f'+{self.peer_niceness}')
 
     def wait(self, timeout_s=None, stop=None):
