@@ -172,6 +172,23 @@ def test_joint_state_fast_path_reads_only_the_exact_layout():
     assert wire.joint_state_positions(raw, convert.joint_names(8)) is None
 
 
+def test_an_addressed_command_reads_at_fixed_offsets_like_the_serializer():
+    names = convert.joint_names(4)
+    address = '/simulator_node#host:123'
+    raw = convert.controller_to_joint_state_bytes([0.1, 0.2, 0.3, 0.4], 7, frame_id=address)
+    assert convert.command_addressee(raw) == address
+    assert convert.command_addressee(convert.controller_to_joint_state_bytes([0.5] * 4, 7)) == ''
+    assert wire.joint_state_positions(raw, names) is None            # not the broadcast layout
+    stamp, positions = wire.joint_state_positions(raw, names, address)
+    full = wire.read_joint_state(raw)
+    assert stamp == (full.header.stamp.sec, full.header.stamp.nanosec)
+    assert list(positions) == list(full.position)
+    fast = convert.joint_state_to_controller(raw, 4, address)
+    slow = convert.joint_state_to_controller(raw, 4)                 # the serializer's path
+    assert fast[0] == slow[0] == 7 and fast[1].tolist() == slow[1].tolist()
+    assert wire.joint_state_positions(raw, names, address + 'x') is None
+
+
 def test_images_of_a_known_layout_read_like_the_first(episodes):
     observation = episodes[0].observation
     for frame_id, encoding in (('cam', '32FC1'), ('other_camera', '32FC1'), ('cam', 'mono8')):

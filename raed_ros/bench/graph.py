@@ -18,13 +18,20 @@ graph_record_s / graph_s - 1 and ``record_lost`` (episode messages and
 iteration states the run made that are not in the bag, counted against the
 run's own budget) to the summary.
 
+Each graph line has ``peer_cpu_s``: the CPU seconds of every node but
+aurora_node (with its workers) from "graph ready" to aurora_node's exit, the
+episodes' cost in those processes (the metrics' clean re-evaluations
+included): less sensitive than wall time to other jobs on the machine.
+
 ``--simulators 1,2`` instead runs the graph once per count of simulator nodes
 (each with one worker: the simulation runs in the simulator node itself) and
 prints ``{"summary": {"episodes_per_s": {"1": ..., "2": ...}, "speedup": ...}}``:
 episodes of the whole budget over the summed simulation seconds (sending a
 batch until all its results are in, from metrics.csv), speedup = the last
-count's over the first's. ``--load N`` starts N busy processes (niceness 0)
-beside every run, both sides of the comparison, to measure a loaded machine.
+count's over the first's; each line also gives ``peer_cpu_ms_per_episode``
+(``peer_cpu_s`` per episode of the budget). ``--load N`` starts N busy
+processes (niceness 0) beside every run, both sides of the comparison, to
+measure a loaded machine.
 """
 
 import csv
@@ -138,19 +145,31 @@ def run_graph_timed(config_path, out_dir, timeout_s, record=None, simulators=Non
             node_parameters={name: {'workers': 1} for name in cell.simulator_names(simulators)})
     else:
         commands = cell.graph_commands(str(config_path), out_dir, record=record)
-    lines = []
+    lines, at_ready = [], {}
     # A private domain so a benchmark never talks to another graph on this machine.
     env = {'ROS_DOMAIN_ID': os.environ.get('ROS_DOMAIN_ID', str(100 + os.getpid() % 100)),
            'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST'}
+
+    def sink(line):
+        lines.append(line)
+        if not at_ready and line.startswith('[aurora_node]') and launcher.READY_MARK in line:
+            at_ready.update(graph.cpu_seconds())
+    graph = launcher.ProcessGraph(commands, env=env, sink=sink)
     tick = time.perf_counter()
-    with launcher.ProcessGraph(commands, env=env, sink=lines.append) as graph:
+    with graph:
         status = graph.wait(timeout_s)
         # The run ends when aurora_node exits; stopping the simulator and
         # distraction nodes afterwards (they serve until told to stop) is not part of it.
         seconds = time.perf_counter() - tick
+        at_exit = graph.cpu_seconds()
     if status != 0:
         raise RuntimeError(f'graph run failed with status {status}:\n' + '\n'.join(lines[-40:]))
-    return _run_line('graph_record' if record else 'graph', seconds, out_dir)
+    line = _run_line('graph_record' if record else 'graph', seconds, out_dir)
+    # The peers' CPU seconds from "graph ready" to aurora_node's exit: the
+    # episodes' cost in each node (and its workers), whatever else ran on the machine.
+    line['peer_cpu_s'] = {name: round(at_exit[name] - at_ready.get(name, 0.0), 3)
+                          for name in at_exit if name != launcher.MAIN_NODE}
+    return line
 
 
 class BusyLoad:
@@ -196,6 +215,9 @@ def compare_simulators(args, resolved, counts):
             rates[str(count)] = round(episodes / line['sim_s'], 2)
             line.update(simulators=count, episodes=episodes, episodes_per_s=rates[str(count)],
                         sim_ms_per_episode=round(1000.0 * line['sim_s'] / episodes, 3),
+                        peer_cpu_ms_per_episode={
+                            name: round(1000.0 * cpu / episodes, 3)
+                            for name, cpu in line['peer_cpu_s'].items()},
                         same_collection_as_first=_same_collection(
                             root / f'graph_{counts[0]}_simulators', out))
             print(json.dumps(line), flush=True)

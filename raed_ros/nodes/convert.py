@@ -171,11 +171,17 @@ def controller_to_joint_state_bytes(controller, episode_id, frame_id=''):
 
 
 @wire.decoder
-def joint_state_to_controller(msg, controller_dim):
-    """Decode a JointState command (typed or serialized); return ``(episode_id, controller)``."""
+def joint_state_to_controller(msg, controller_dim, frame_id=''):
+    """
+    Decode a JointState command (typed or serialized); return ``(episode_id, controller)``.
+
+    ``frame_id``: the address the command is expected to carry (see
+    :func:`command_addressee`), whose layout is read at fixed offsets; a
+    command of any other layout takes the serializer's path, same result.
+    """
     expected = _JOINT_NAMES.get(controller_dim) or joint_names(controller_dim)
     if isinstance(msg, bytes):
-        known = wire.joint_state_positions(msg, expected)
+        known = wire.joint_state_positions(msg, expected, frame_id)
         if known is not None:   # the layout every AURORA command has
             (sec, nanosec), positions = known
             _check_positions(positions)
@@ -195,6 +201,16 @@ def joint_state_to_controller(msg, controller_dim):
 
 
 _Stamp = collections.namedtuple('_Stamp', 'sec nanosec')
+
+
+def command_addressee(msg):
+    """Return the simulator a serialized command is addressed to ('' = any), None if unreadable."""
+    if isinstance(msg, bytes) and msg[12:17] == b'\x01\x00\x00\x00\x00':
+        return ''    # CDR little-endian, empty frame_id: the common broadcast layout
+    try:
+        return wire.read_header(msg, JointState).header.frame_id
+    except ValueError:
+        return None  # the command's decoder names what is wrong
 
 
 def _check_positions(positions):

@@ -26,6 +26,9 @@ NODE_PARAMETERS = {'table_frame': 'table'}
 # verdict is in, so the first ones of a burst go out before the whole batch
 # is drawn (the simulator node's chunk_size).
 VERDICTS_PER_MESSAGE = 32
+# Command addresses (simulator names) whose layout is read at fixed offsets;
+# commands to any further address are read by the serializer (same result).
+KNOWN_ADDRESSES = 16
 
 
 class DistractionNode(Node):
@@ -44,14 +47,20 @@ class DistractionNode(Node):
         self.commands = self.create_subscription(JointState, topics.CONTROLLER_TARGETS,
                                                  self.on_command, qos.EPISODE, raw=True)
         self.outbox = []           # (episode id, Distraction | None) not yet published
+        self.addresses = {''}      # frame_ids of the commands seen (the simulators' names)
         self.drops = droplog.DropLog(self.get_logger())
         self.get_logger().info(f'{self.run.scenario}: stochasticity {self.run.stochasticity}, '
                                f'seed {self.run.seed}')
 
     def on_command(self, msg):
         """Draw the distraction verdict of the commanded episode (sent by :meth:`flush`)."""
+        address = convert.command_addressee(msg)
+        if address not in self.addresses and len(self.addresses) < KNOWN_ADDRESSES \
+                and address is not None:
+            self.addresses.add(address)
         try:
-            episode_id, _ = convert.joint_state_to_controller(msg, self.controller_dim)
+            episode_id, _ = convert.joint_state_to_controller(
+                msg, self.controller_dim, address if address in self.addresses else '')
         except ValueError as error:
             self.drops.drop('controller target', error)
             return

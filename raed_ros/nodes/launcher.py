@@ -135,6 +135,19 @@ def _descendants(pid):
     return found
 
 
+def cpu_seconds(pid):
+    """Return the CPU seconds (user + system) of ``pid`` and its live descendants, Linux only."""
+    total = 0.0
+    for each in [pid] + _descendants(pid):
+        try:
+            with open(f'/proc/{each}/stat') as stream:
+                fields = stream.read().rpartition(')')[2].split()
+        except OSError:
+            continue   # gone, or not Linux
+        total += (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+    return total
+
+
 class ProcessGraph:
     """A set of node processes that start together and always stop together."""
 
@@ -218,6 +231,10 @@ class ProcessGraph:
             self.sink(f'[raed cell] could not give the peers their priority back '
                       f'({refused} threads; needs CAP_SYS_NICE): they stay at '
                       f'+{self.peer_niceness}')
+
+    def cpu_seconds(self):
+        """Return ``{node: CPU seconds so far}`` of each node with its workers (Linux /proc)."""
+        return {name: cpu_seconds(process.pid) for name, process in self.processes.items()}
 
     def wait(self, timeout_s=None, stop=None):
         """

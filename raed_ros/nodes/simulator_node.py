@@ -192,23 +192,14 @@ class SimulatorNode(Node):
                                f'joint targets per episode; taking work as {self.identity}')
         self.request_work(force=True)
 
-    def addressee(self, msg):
-        """Return the simulator a command is addressed to ('' = any), or None if unreadable."""
-        if isinstance(msg, bytes) and msg[12:17] == b'\x01\x00\x00\x00\x00':
-            return ''    # CDR little-endian, empty frame_id: the common broadcast layout
-        try:
-            return wire.read_header(msg, JointState).header.frame_id
-        except ValueError:
-            return None  # the decoder below names what is wrong
-
     def on_command(self, msg):
         """Queue a valid controller target for this simulator; log and drop a bad one."""
-        addressee = self.addressee(msg)
+        addressee = convert.command_addressee(msg)
         if addressee and addressee != self.identity:
             return False   # another simulator's episode
         try:
             episode_id, controller = convert.joint_state_to_controller(
-                msg, self.spec.controller_dim)
+                msg, self.spec.controller_dim, addressee or '')
             if addressee:
                 self.taken += 1
             if episode_id in self.pending or episode_id in self.in_flight \

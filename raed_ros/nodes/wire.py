@@ -312,16 +312,17 @@ def read_joint_state(data):
 
 
 @decoder
-def joint_state_positions(data, names):
+def joint_state_positions(data, names, frame_id=''):
     """
     Return ``(stamp, positions)`` of bytes exactly as :func:`joint_state` writes them, else None.
 
-    The commands of a batch all share one layout: empty frame_id, these
-    ``names``, as many positions, empty velocity and effort. Bytes that are
-    that layout byte for byte, but for stamp and positions, read at fixed
-    offsets; anything else (None) goes to :func:`read_joint_state`.
+    The commands of a batch all share one layout: this ``frame_id`` (empty,
+    or the simulator a command is addressed to), these ``names``, as many
+    positions, empty velocity and effort. Bytes that are that layout byte
+    for byte, but for stamp and positions, read at fixed offsets; anything
+    else (None) goes to :func:`read_joint_state`.
     """
-    template, sizes, positions = _joint_state_template(tuple(names), '')
+    template, sizes, positions = _joint_state_template(tuple(names), frame_id)
     if not isinstance(data, bytes) or not template.matches(data, sizes):
         return None
     stamp_at, positions_at = template.offsets
