@@ -9,6 +9,7 @@ whichever of them dies.
 import os
 import signal
 import sys
+import time
 
 import pytest
 from raed_ros.nodes import cell, work_pool
@@ -130,7 +131,6 @@ def test_raed_cell_respawns_its_only_simulator_and_completes_the_same_collection
 def test_peers_get_their_priority_back_once_the_main_node_is_ready(tmp_path):
     # Niceness is per thread on Linux: the peer's threads made while it ran
     # at +10 (the middleware's, a pool's) must get our priority back too.
-    import time
     from raed_ros.nodes import launcher
     if os.geteuid() != 0:
         pytest.skip('giving priority back needs root (CAP_SYS_NICE)')
@@ -170,6 +170,29 @@ def test_peers_get_their_priority_back_once_the_main_node_is_ready(tmp_path):
         assert niceness(peer_pid) == [lowered_to]     # the new thread inherited +10
         go.touch()
         wait_for(lambda: niceness(peer_pid) == [ours])
+
+
+def test_the_graph_reports_each_nodes_cpu_seconds_with_its_workers():
+    from raed_ros.nodes import launcher
+    if not os.path.isdir(f'/proc/{os.getpid()}/task'):
+        pytest.skip('CPU seconds come from Linux /proc')
+    spin = 'import time\nend = time.process_time() + 0.3\nwhile time.process_time() < end: pass\n'
+    # A peer whose child (a worker) spins 0.3 s of CPU, then both wait.
+    peer = [sys.executable, '-c', 'import subprocess, sys, time\n'
+            f'child = subprocess.Popen([sys.executable, "-c", {spin!r} + "time.sleep(60)"])\n'
+            'time.sleep(60)\n']
+    main = [sys.executable, '-c', spin + 'print("done", flush=True)\nimport time\n'
+            'time.sleep(60)\n']
+    lines = []
+    with launcher.ProcessGraph({'simulator_node': peer, 'aurora_node': main},
+                               sink=lines.append, peer_niceness=0) as graph:
+        deadline = time.monotonic() + 30
+        while not (min(graph.cpu_seconds().values()) >= 0.3 and '[aurora_node] done' in lines):
+            assert time.monotonic() < deadline, (graph.cpu_seconds(), lines)
+            time.sleep(0.05)
+        seconds = graph.cpu_seconds()
+    assert set(seconds) == {'simulator_node', 'aurora_node'}
+    assert seconds['simulator_node'] < 5.0 and seconds['aurora_node'] < 5.0
 
 
 @pytest.mark.ros
