@@ -50,11 +50,14 @@ def test_aurora_runs_on_the_live_stand_in_through_the_bridge(ros_world, tmp_path
     config.write_text(config_document(run_config.load(None, dict(TINY, scenario=scenario))))
     out = tmp_path / 'run'
     bridge = dict(FAST_ARM, ground_truth='camera' if camera_truth else 'none')
+    # The air-hockey run is also recorded, camera stream included (raed cell --real-stand-in
+    # --record --record-camera).
     commands = cell.stand_in_commands(
         str(config), out, arm_interface=interface, real_time_factor=10.0,
         node_parameters={'live_cell_node': STAND_IN, 'episode_bridge_node': bridge,
                          'aurora_node': {'ground_truth': camera_truth,
-                                         'progress_every_s': 0.3}})
+                                         'progress_every_s': 0.3}},
+        record='mcap' if camera_truth else None, record_camera=camera_truth)
     graph = ros_world.launch(commands)
     status = graph.wait(GRAPH_TIMEOUT_S)
     log = '\n'.join(ros_world.lines[-80:])
@@ -83,9 +86,31 @@ def test_aurora_runs_on_the_live_stand_in_through_the_bridge(ros_world, tmp_path
         assert all(summary[k] is None for k in empty)
         assert rows[-1]['no_move_as_happened'] == ''
         assert ros_world.log_contains('ground_truth: false')
+    if camera_truth:
+        assert_recorded(out / 'bag', episodes=2 * 4)
+        # Offline analysis of the real-cell bag: as-happened metrics equal metrics.csv,
+        # the distraction-free ones are left empty as the run left them.
+        from raed_ros.bag import analyze
+        status, result = analyze.analyze(out, tmp_path / 'analysis', figures_on=False,
+                                         log=lambda *a: None)
+        assert status == 0 and result['matches_metrics_csv'], result['differences']
+        assert result['metrics']['diversity'] is None
+        assert result['metrics']['no_move_as_happened'] == summary['no_move_as_happened']
     # (An episode may fail under a heavy load, a camera timeout; it is re-sent.)
     assert not ros_world.log_contains('telling AURORA without it'), log
     assert ros_world.log_contains('/4 done in') and ros_world.log_contains('ETA'), log
+
+
+def assert_recorded(bag, episodes):
+    """Check the real-cell bag: every episode's target and observation, camera frames."""
+    from raed_ros.bag import reader
+    with reader.open_bag(bag) as opened:
+        counts = {name: topic.count for name, topic in opened.topics.items()}
+        assert opened.topics['/image'].msgtype == 'sensor_msgs/msg/Image'
+        assert sum(1 for _ in opened.messages(['/observation'])) == episodes
+    assert counts['/observation'] == episodes and counts['/controller_targets'] >= episodes
+    assert counts['/image'] > episodes                 # the stream, not only the snapshots
+    assert '/distractions' not in counts and '/clean_targets' not in counts
 
 
 # --- the bridge alone, this test as its camera and arm --------------------------------
@@ -293,3 +318,15 @@ def test_live_cell_looks_like_hardware_and_drops_bad_commands(ros_world):
                          'the bad commands logged')
     positions.publish(Float64MultiArray(data=[1.0, 0.0, 0.0, 0.0]))   # a good one: it turns
     ros_world.spin_until(lambda: seen['joint_states'].position[0] > 0.5, 20.0, 'the arm')
+
+
+def test_the_camera_stream_is_recorded_only_from_the_real_cell(tmp_path):
+    import subprocess
+    import sys
+    for extra in ([], ['--real-stand-in']):
+        done = subprocess.run([sys.executable, '-m', 'raed_ros.cli', 'cell', '--record-camera',
+                               '--out', str(tmp_path / 'run'), *extra],
+                              capture_output=True, text=True, timeout=120)
+        assert done.returncode == 2, done.stdout + done.stderr
+        assert ('is for --real-stand-in' in done.stdout if not extra
+                else '--record-camera needs --record' in done.stdout)

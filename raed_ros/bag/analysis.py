@@ -123,6 +123,46 @@ class _CleanFromBag:
         return [_ground_truth(self.episodes.truths[i], None) for i in ids]
 
 
+def _measured_clean(episodes):
+    """
+    Tell whether the run measured the distraction-free metrics.
+
+    False only when the bag holds no clean re-evaluation and aurora_node's
+    recorded diagnostics left the clean diversity empty at every iteration
+    (a real cell with ``clean_metrics: false``). A simulated run re-runs only
+    distracted members, so a run at p = 0 has no clean commands but does
+    report its clean metrics.
+    """
+    if episodes.clean_commands:
+        return True
+    reported = [values['diversity'] for _, values in episodes.diagnostics
+                if 'diversity' in values]
+    return not reported or any(v not in ('', 'None', 'nan') for v in reported)
+
+
+def _as_happened_only(recorder_class):
+    """
+    Return a run recorder that leaves the distraction-free metrics empty.
+
+    For a bag without any clean re-evaluation: a real cell's run
+    (``clean_metrics: false``: nothing is re-run), whose own metrics.csv has
+    those cells empty too. The metrics as happened come from the recorded
+    ground truth as usual.
+    """
+    from raed_ros.aurora import metrics
+
+    class AsHappenedOnly(recorder_class):
+        def measure(self, search):
+            values = dict.fromkeys(metrics.metric_names(self.scenario))
+            if len(search.collection):
+                c = search.collection
+                values.update(metrics.compute(self.scenario, c['final_positions'], c['moved'],
+                                              c.get('trajectories'), suffix=metrics.AS_HAPPENED))
+            return values, 0.0
+
+    return AsHappenedOnly
+
+
 def _iterations(episodes, search):
     """Return how many iterations the bag covers (its diagnostics, else its commands)."""
     done = [int(values['iteration']) for _, values in episodes.diagnostics
@@ -143,6 +183,7 @@ def rebuild(episodes, run_config, progress=None):
     from raed_ros.aurora import Aurora
     from raed_ros.aurora.metrics import metric_names
     from raed_ros.aurora.recorder import RunRecorder
+    _AsHappenedOnly = _as_happened_only(RunRecorder)
     search = Aurora(run_config.scenario, run_config.method, seed=run_config.seed,
                     config=run_config.aurora, training=run_config.training)
     segments = sorted(episodes.segments or [(1, episodes)], key=lambda s: s[0])
@@ -154,9 +195,10 @@ def rebuild(episodes, run_config, progress=None):
             # A new session of the run (resumed): a new run recorder, empty cache and
             # all, answered from that session's own clean re-evaluation.
             # measure() writes nothing: the directory is never created.
-            recorder = RunRecorder(pathlib.Path(tempfile.gettempdir()) / 'raed_analyze_unused',
-                                   run_config, clean_evaluator=_CleanFromBag(segments[0][1]),
-                                   progress=False)
+            kind = RunRecorder if _measured_clean(segments[0][1]) else _AsHappenedOnly
+            recorder = kind(pathlib.Path(tempfile.gettempdir()) / 'raed_analyze_unused',
+                            run_config, clean_evaluator=_CleanFromBag(segments[0][1]),
+                            progress=False)
             segments.pop(0)
         present = sum(int(i) in episodes.commands for i in batch.episode_ids)
         if present < len(batch.episode_ids):

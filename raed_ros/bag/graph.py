@@ -27,8 +27,15 @@ TOPICS = {
     topics.APPLIED_DISTRACTION: (DIAGNOSTIC_ARRAY, 'episode'),
     topics.COLLECTION_BDS: (POINT_CLOUD, 'latched'),
     topics.DIAGNOSTICS: (DIAGNOSTIC_ARRAY, 'latched'),
+    topics.EPISODE_STATUS: (DIAGNOSTIC_ARRAY, 'episode'),
 }
-DEFAULT_TOPICS = tuple(TOPICS)
+# The simulated graph's topics (episode_status is the real-cell bridge's).
+DEFAULT_TOPICS = tuple(t for t in TOPICS if t != topics.EPISODE_STATUS)
+# The real-cell graph's (raed cell --real-stand-in --record): the bridge takes the
+# simulator's place, the live cell draws its own distractions (no verdicts, no clean
+# re-evaluation), and the bridge reports failed episodes on episode_status.
+REAL_CELL_TOPICS = (topics.CONTROLLER_TARGETS, topics.OBSERVATION, topics.GROUND_TRUTH,
+                    topics.EPISODE_STATUS, topics.COLLECTION_BDS, topics.DIAGNOSTICS)
 # A real cell's camera stream: large (a frame per camera tick), so recorded only on request.
 CAMERA_TYPE = IMAGE
 

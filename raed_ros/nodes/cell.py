@@ -12,11 +12,10 @@ as launch's ``respawn``) and aurora_node re-sends what it held.
 """
 
 import pathlib
-import sys
 
 from raed_ros import lifeline
 from raed_ros import run_config
-from raed_ros.nodes import launcher
+from raed_ros.nodes import launcher, topics
 import yaml
 
 RECORDER_NODE = 'recorder_node'
@@ -59,6 +58,9 @@ def add_arguments(parser):
                              'the graph)')
     parser.add_argument('--record', nargs='?', const='mcap', choices=('mcap', 'sqlite3'),
                         help='also start recorder_node: the graph topics into OUT/bag')
+    parser.add_argument('--record-camera', action='store_true',
+                        help='with --real-stand-in --record: also record the camera stream '
+                             '(large: every frame)')
 
 
 def parse_overrides(pairs):
@@ -122,7 +124,8 @@ STAND_IN_NODES = ('live_cell_node', 'episode_bridge_node', 'aurora_node')
 
 def stand_in_commands(config_path, out_dir, resume=False, overrides=None, namespace='',
                       arm_interface='joint_trajectory', real_time_factor=1.0,
-                      node_parameters=None, episode_time_s=None):
+                      node_parameters=None, episode_time_s=None, record=None,
+                      record_camera=False):
     """
     Return ``{node: argv}`` for the real-cell graph on the live stand-in cell.
 
@@ -130,7 +133,9 @@ def stand_in_commands(config_path, out_dir, resume=False, overrides=None, namesp
     ground truth, ``arm_interface``) and aurora_node without a simulator's
     extras; every node runs with ``use_sim_time``. ``episode_time_s``
     (default: the episode's sim duration at the real-time factor, plus 1 s)
-    sets aurora_node's wait for a batch.
+    sets aurora_node's wait for a batch. ``record`` (``mcap`` / ``sqlite3``) adds
+    recorder_node with the real-cell topics (``raed_ros.bag.graph.REAL_CELL_TOPICS``)
+    and, with ``record_camera``, live_cell_node's camera stream.
     """
     from raed_ros import run_config as run_config_module
     resolved = run_config_module.load(config_path, overrides)
@@ -145,10 +150,24 @@ def stand_in_commands(config_path, out_dir, resume=False, overrides=None, namesp
                         'clean_metrics': False, 'episode_time_s': float(episode_time_s),
                         'observation_reliability': 'reliable'},
     }
+    nodes = list(STAND_IN_NODES)
+    if record:
+        from raed_ros.bag.graph import REAL_CELL_TOPICS
+        nodes.insert(0, RECORDER_NODE)
+        extra['aurora_node']['expected_command_subscribers'] += 1
+        extra[RECORDER_NODE] = {'out_dir': str(pathlib.Path(out_dir).resolve()),
+                                'storage': record, 'topics': list(REAL_CELL_TOPICS),
+                                'camera_topic': 'image' if record_camera else ''}
+    elif record_camera:
+        raise ValueError('--record-camera needs --record')
     for name, values in (node_parameters or {}).items():
         extra[name].update(values)
+    if record and extra['episode_bridge_node'].get('ground_truth') == 'none':
+        # Nobody publishes it; the recorder would wait for its publisher.
+        extra[RECORDER_NODE]['topics'] = [t for t in extra[RECORDER_NODE]['topics']
+                                          if t != topics.GROUND_TRUTH]
     commands = {}
-    for name in STAND_IN_NODES:
+    for name in nodes:
         parameters = dict(overrides or {})
         parameters.update(extra[name])
         parameters['use_sim_time'] = True
@@ -176,13 +195,20 @@ def main(args):
     print(f'raed cell: {resolved.scenario}, {resolved.method}, stochasticity '
           f'{resolved.stochasticity}, seed {resolved.seed} -> {out_dir}', flush=True)
     config_path = args.config and str(pathlib.Path(args.config).resolve())
+    if getattr(args, 'record_camera', False) and not getattr(args, 'real_stand_in', False):
+        print('raed cell: --record-camera is for --real-stand-in (the simulated graph has '
+              'no camera stream)')
+        return 2
     if getattr(args, 'real_stand_in', False):
-        if getattr(args, 'record', None):
-            print('raed cell: error: --record is not available with --real-stand-in yet',
-                  file=sys.stderr)
+        try:
+            commands = stand_in_commands(config_path, out_dir, args.resume, overrides,
+                                         args.namespace, args.arm_interface,
+                                         args.real_time_factor,
+                                         record=getattr(args, 'record', None),
+                                         record_camera=getattr(args, 'record_camera', False))
+        except ValueError as error:
+            print(f'raed cell: {error}')
             return 2
-        commands = stand_in_commands(config_path, out_dir, args.resume, overrides,
-                                     args.namespace, args.arm_interface, args.real_time_factor)
     else:
         try:
             commands = graph_commands(config_path, out_dir, args.resume, overrides,
