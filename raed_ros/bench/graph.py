@@ -24,7 +24,8 @@ episodes' cost in those processes (the metrics' clean re-evaluations
 included): less sensitive than wall time to other jobs on the machine.
 
 ``--simulators 1,2`` instead runs the graph once per count of simulator nodes
-(each with one worker: the simulation runs in the simulator node itself) and
+(each with one worker: the simulation runs in the simulator node itself), ``--repeats``
+times in alternating order (1, 2, then 2, 1, ...) taking each count's fastest, and
 prints ``{"summary": {"episodes_per_s": {"1": ..., "2": ...}, "speedup": ...}}``:
 episodes of the whole budget over the summed simulation seconds (sending a
 batch until all its results are in, from metrics.csv), speedup = the last
@@ -205,22 +206,27 @@ def compare_simulators(args, resolved, counts):
         config_path = root / 'bench_config.yaml'
         config_path.write_text(config_document(resolved))
         print(json.dumps({'config': resolved.to_parameters(), 'load': args.load}), flush=True)
-        for count in counts:
-            out = root / f'graph_{count}_simulators'
-            try:
-                line = run_graph_timed(config_path, out, args.timeout, simulators=count)
-            except (RuntimeError, subprocess.TimeoutExpired) as error:
-                print(json.dumps({'error': str(error)}), flush=True)
-                return 1
-            rates[str(count)] = round(episodes / line['sim_s'], 2)
-            line.update(simulators=count, episodes=episodes, episodes_per_s=rates[str(count)],
-                        sim_ms_per_episode=round(1000.0 * line['sim_s'] / episodes, 3),
-                        peer_cpu_ms_per_episode={
-                            name: round(1000.0 * cpu / episodes, 3)
-                            for name, cpu in line['peer_cpu_s'].items()},
-                        same_collection_as_first=_same_collection(
-                            root / f'graph_{counts[0]}_simulators', out))
-            print(json.dumps(line), flush=True)
+        for repeat in range(args.repeats):
+            order = counts if repeat % 2 == 0 else counts[::-1]
+            for count in order:
+                out = root / f'graph_{count}_simulators_{repeat}'
+                try:
+                    line = run_graph_timed(config_path, out, args.timeout, simulators=count)
+                except (RuntimeError, subprocess.TimeoutExpired) as error:
+                    print(json.dumps({'error': str(error)}), flush=True)
+                    return 1
+                rate = round(episodes / line['sim_s'], 2)
+                rates[str(count)] = max(rates.get(str(count), 0.0), rate)
+                line.update(simulators=count, repeat=repeat, episodes=episodes,
+                            episodes_per_s=rate,
+                            sim_ms_per_episode=round(1000.0 * line['sim_s'] / episodes, 3),
+                            peer_cpu_ms_per_episode={
+                                name: round(1000.0 * cpu / episodes, 3)
+                                for name, cpu in line['peer_cpu_s'].items()},
+                            same_collection_as_first=_same_collection(
+                                root / f'graph_{counts[0]}_simulators_0', out))
+                print(json.dumps(line), flush=True)
+    rates = {str(count): rates[str(count)] for count in counts}
     first, last = rates[str(counts[0])], rates[str(counts[-1])]
     print(json.dumps({'summary': {'episodes_per_s': rates,
                                   'speedup': round(last / first, 3)}}), flush=True)
