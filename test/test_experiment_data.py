@@ -104,3 +104,38 @@ def test_rows_carry_convergence_from_metrics_when_the_summary_lacks_it(tmp_path)
     assert by_rep == {0: True, 1: False, 2: False}
     back = summary.read_csv(summary.write_csv(rows, tmp_path / 'summary.csv'))
     assert back == rows and back[0]['cpu_bf16'] == 'amx' and back[0]['threads'] == 1
+
+
+def _blocks(page):
+    """Return {name: text} of the page's generated blocks."""
+    import re
+    pattern = r'<!-- begin generated: (\S+) -->(.*?)<!-- end generated: \1 -->'
+    return {m[1]: m[2] for m in re.finditer(pattern, page.read_text(), re.S)}
+
+
+def test_every_committed_sweep_rebuilds_its_block_of_results_md(tmp_path):
+    # docs/data/<sweep>/ is what backs docs/RESULTS.md's current blocks: rebuilt from the
+    # folder alone, each block is what the page holds, but for the behaviour figure (it
+    # needs the collections, which are not committed).
+    import pathlib
+    import shutil
+    root = pathlib.Path(__file__).resolve().parents[1]
+    folders = [f for f in sorted((root / 'docs' / 'data').iterdir())
+               if (f / 'summary.csv').is_file() and (f / 'sweep.json').is_file()]
+    assert folders, 'no committed sweep under docs/data'
+    committed = _blocks(root / 'docs' / 'RESULTS.md')
+    for folder in folders:
+        copy = tmp_path / folder.name
+        shutil.copytree(folder, copy)
+        page = tmp_path / 'RESULTS.md'
+        shutil.copy(root / 'docs' / 'RESULTS.md', page)
+        assert cli.main(['experiment', '--report', str(copy), '--results', str(page),
+                         '--figures-to', str(tmp_path / 'figures' / folder.name),
+                         '--block', folder.name]) == 0
+        rebuilt = _blocks(page)[folder.name]
+        behaviour = {'![trajectories]', '![positions]'}
+        expected = '\n'.join(line for line in committed[folder.name].splitlines()
+                             if not any(line.startswith(b) for b in behaviour))
+        rebuilt = '\n'.join(line for line in rebuilt.splitlines()
+                            if not any(line.startswith(b) for b in behaviour))
+        assert rebuilt.split() == expected.split(), folder.name
