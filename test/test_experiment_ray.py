@@ -75,7 +75,12 @@ def test_address_without_ray_executor_is_refused(tmp_path, capsys):
 
 def test_interrupted_ray_sweep_checkpoints_and_resumes_to_the_same_summary(tmp_path):
     config = tmp_path / 'tiny.yaml'
-    config.write_text(TINY.replace('iterations: 4', 'iterations: 16'))
+    # Long enough that the SIGINT always lands before the end, however loaded the machine
+    # (at 16 iterations a run under CI load could finish while Ray's cancel was on its way),
+    # cheap per iteration: one training (iteration 2), metrics only at the end.
+    config.write_text(TINY.replace('iterations: 4', 'iterations: 200')
+                      .replace('training_frequency: 2', 'training_frequency: 1000')
+                      .replace('metrics_every: 2', 'metrics_every: 1000'))
     argv = [sys.executable, '-m', 'raed_ros.cli', 'experiment', '--scenario', 'air_hockey',
             '--config', str(config), '--methods', 'raed', '--stochasticity', '0',
             '--reps', '1', '--threads', '1']
