@@ -75,12 +75,7 @@ def test_address_without_ray_executor_is_refused(tmp_path, capsys):
 
 def test_interrupted_ray_sweep_checkpoints_and_resumes_to_the_same_summary(tmp_path):
     config = tmp_path / 'tiny.yaml'
-    # Long enough that the SIGINT always lands before the end, however loaded the machine
-    # (at 16 iterations a run under CI load could finish while Ray's cancel was on its way),
-    # cheap per iteration: one training (iteration 2), metrics only at the end.
-    config.write_text(TINY.replace('iterations: 4', 'iterations: 200')
-                      .replace('training_frequency: 2', 'training_frequency: 1000')
-                      .replace('metrics_every: 2', 'metrics_every: 1000'))
+    config.write_text(TINY.replace('iterations: 4', 'iterations: 16'))
     argv = [sys.executable, '-m', 'raed_ros.cli', 'experiment', '--scenario', 'air_hockey',
             '--config', str(config), '--methods', 'raed', '--stochasticity', '0',
             '--reps', '1', '--threads', '1']
@@ -88,9 +83,12 @@ def test_interrupted_ray_sweep_checkpoints_and_resumes_to_the_same_summary(tmp_p
     assert subprocess.run(argv + ['--out', str(reference)], timeout=DEADLINE_S,
                           capture_output=True).returncode == 0
     out = tmp_path / 'ray'
+    # Started as a background job of a script is (`raed experiment ... &`): SIGINT
+    # ignored, which the Ray workers inherit; the task must still see the cancel.
     sweep = subprocess.Popen(argv + ['--out', str(out), '--executor', 'ray'],
                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
-                             start_new_session=True)
+                             start_new_session=True,
+                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     try:
         run_dir = summary.runs_dir(out) / 'raed_p0.000_rep0'
         deadline = time.monotonic() + DEADLINE_S

@@ -16,6 +16,7 @@ import os
 import signal
 import subprocess
 import sys
+import threading
 import time
 
 from raed_ros import lifeline
@@ -54,6 +55,12 @@ def run_child(command, env, log_path, cwd, stop_grace_s):
     and SIGKILL after ``stop_grace_s``, and the interrupt goes on to Ray.
     """
     command = [sys.executable if part is None else part for part in command]
+    if threading.current_thread() is threading.main_thread():
+        # Ray's polite cancel is a SIGINT to this worker, turned into KeyboardInterrupt by
+        # Python's handler. A sweep started where SIGINT is ignored (a background job of a
+        # non-interactive shell: `raed experiment ... &`) hands SIG_IGN down to the Ray
+        # workers, Python then installs no handler, and the cancel never arrives.
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     os.makedirs(os.path.dirname(log_path), exist_ok=True)
     started = time.monotonic()
     with open(log_path, 'ab') as log:
