@@ -15,9 +15,8 @@ import subprocess
 import sys
 
 import pytest
-from raed_ros.nodes import cell
 from test_nodes_graph import assert_same_collection, GRAPH_TIMEOUT_S, inprocess, tiny_config
-from test_nodes_netns import ADDRESSES, namespaces
+from test_nodes_netns import ADDRESSES, commands_across, namespaces
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 pytest_plugins = ['test_nodes_harness']   # the ros_world fixture
@@ -49,11 +48,7 @@ def test_a_simulator_in_another_network_namespace_found_by_a_discovery_server(
         ros_world, tmp_path, namespaces, discovery_server, tiny_config, inprocess):
     address, server_log = discovery_server
     out = tmp_path / 'run'
-    commands = cell.graph_commands(tiny_config, out, node_parameters={
-        'simulator_node': {'workers': 1}})
-    for name, argv in commands.items():
-        home = namespaces[1] if name == 'simulator_node' else namespaces[0]
-        commands[name] = ['ip', 'netns', 'exec', home] + argv
+    commands = commands_across(namespaces, tiny_config, out)
     graph = ros_world.launch(commands, env={'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
                                             'ROS_STATIC_PEERS': '',
                                             'ROS_DISCOVERY_SERVER': address})

@@ -73,14 +73,20 @@ def namespaces():
             ip('netns', 'delete', ns)     # takes its end of the veth pair with it
 
 
-def test_a_simulator_in_another_network_namespace_found_by_static_peers(
-        ros_world, tmp_path, namespaces, tiny_config, inprocess):
-    out = tmp_path / 'run'
-    commands = cell.graph_commands(tiny_config, out, node_parameters={
+def commands_across(namespaces, config, out):
+    """Return the graph's commands: the simulator in the second namespace, others in the first."""
+    commands = cell.graph_commands(config, out, node_parameters={
         'simulator_node': {'workers': 1}})
     for name, argv in commands.items():
         home = namespaces[1] if name == 'simulator_node' else namespaces[0]
         commands[name] = ['ip', 'netns', 'exec', home] + argv
+    return commands
+
+
+def test_a_simulator_in_another_network_namespace_found_by_static_peers(
+        ros_world, tmp_path, namespaces, tiny_config, inprocess):
+    out = tmp_path / 'run'
+    commands = commands_across(namespaces, tiny_config, out)
     graph = ros_world.launch(commands, env={'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
                                             'ROS_STATIC_PEERS': ';'.join(ADDRESSES)})
     status = graph.wait(GRAPH_TIMEOUT_S)

@@ -150,13 +150,16 @@ class RunRecorder:
         tick = time.perf_counter()
         clean = self.clean_ground_truth(search)
         clean_s = time.perf_counter() - tick
-        collection = search.collection
         values = metrics.compute(self.scenario, clean['final_positions'], clean['moved'],
                                  clean.get('trajectories'))
-        values.update(metrics.compute(
-            self.scenario, collection['final_positions'], collection['moved'],
-            collection.get('trajectories'), suffix=metrics.AS_HAPPENED))
+        values.update(self.as_happened(search))
         return values, clean_s
+
+    def as_happened(self, search):
+        """Return the ``_as_happened`` metrics: the members' ground truth, distractions and all."""
+        collection = search.collection
+        return metrics.compute(self.scenario, collection['final_positions'], collection['moved'],
+                               collection.get('trajectories'), suffix=metrics.AS_HAPPENED)
 
     def record(self, search, report, sim_s, ask_s=0.0):
         """Append the iteration's row to metrics.csv, print progress; return the row."""

@@ -101,15 +101,13 @@ def size_keeping_threshold(bds, keep):
     distance scale, keeping the invariant "lower bound keeps >= keep, upper
     bound keeps fewer" (the greedy rebuild's count is not strictly monotone in
     L, so the answer is a bracket edge that satisfies it, not the supremum).
-    Returns 0.0 when even L = 0 keeps fewer (duplicate BDs).
+    Returns 0.0 when even the bracket's low end keeps fewer (duplicate BDs).
     """
     bds = np.asarray(bds, dtype=np.float64)
     keep = int(keep)
     if keep <= 1 or len(bds) <= 1:
         extent = float(np.ptp(bds, axis=0).max()) if len(bds) else 0.0
         return extent if extent > 0.0 else 1.0
-    if int(rebuild_mask(bds, 0.0).sum()) < keep:
-        return 0.0
     extents = np.ptp(bds, axis=0)
     high = float(np.sqrt((extents ** 2).sum()))
     low = high * 1e-9

@@ -155,9 +155,7 @@ def _as_happened_only(recorder_class):
         def measure(self, search):
             values = dict.fromkeys(metrics.metric_names(self.scenario))
             if len(search.collection):
-                c = search.collection
-                values.update(metrics.compute(self.scenario, c['final_positions'], c['moved'],
-                                              c.get('trajectories'), suffix=metrics.AS_HAPPENED))
+                values.update(self.as_happened(search))
             return values, 0.0
 
     return AsHappenedOnly

@@ -197,9 +197,7 @@ def partial_recorder(node):
         def measure(self, search):
             values = dict.fromkeys(metrics.metric_names(self.scenario))
             if len(search.collection) and node.params['ground_truth']:
-                c = search.collection
-                values.update(metrics.compute(self.scenario, c['final_positions'], c['moved'],
-                                              c.get('trajectories'), suffix=metrics.AS_HAPPENED))
+                values.update(self.as_happened(search))
             return values, 0.0
 
     if not off:
