@@ -353,7 +353,12 @@ def main(args=None):
         node.settle(executor)
         subscriptions = [node.distraction_sub, node.command_sub, node.clean_sub]
         while not stop:
-            runtime.spin_slice(executor, subscriptions, timeout_s=runtime.SERVE_SLICE_S)
+            if runtime.drain(subscriptions):
+                # Work arrived while a chunk ran: the burst is in, so no
+                # waiting for it; one non-blocking spin serves the rest.
+                executor.spin_once(timeout_sec=0)
+            else:
+                runtime.spin_slice(executor, subscriptions, timeout_s=runtime.SERVE_SLICE_S)
             node.step()
     finally:
         node.close()
