@@ -120,7 +120,7 @@ def _lower_priority(pid, niceness):
             pass   # gone already, or not allowed: it runs at our priority
 
 
-def _descendants(pid):
+def descendants(pid):
     """Return the pids of every descendant of ``pid`` (Linux /proc; [] elsewhere)."""
     found, todo = [], [pid]
     while todo:
@@ -135,17 +135,20 @@ def _descendants(pid):
     return found
 
 
+def process_cpu_seconds(pid):
+    """Return the CPU seconds (user + system) of ``pid`` alone, or None once it is gone (Linux)."""
+    try:
+        with open(f'/proc/{pid}/stat') as stream:
+            fields = stream.read().rpartition(')')[2].split()
+    except OSError:
+        return None   # gone, or not Linux
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
+
+
 def cpu_seconds(pid):
     """Return the CPU seconds (user + system) of ``pid`` and its live descendants, Linux only."""
-    total = 0.0
-    for each in [pid] + _descendants(pid):
-        try:
-            with open(f'/proc/{each}/stat') as stream:
-                fields = stream.read().rpartition(')')[2].split()
-        except OSError:
-            continue   # gone, or not Linux
-        total += (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
-    return total
+    return sum(seconds for seconds in map(process_cpu_seconds, [pid] + descendants(pid))
+               if seconds is not None)
 
 
 class ProcessGraph:
@@ -219,7 +222,7 @@ class ProcessGraph:
         for name, process in list(self.processes.items()):
             if name == self.main:
                 continue
-            for pid in [process.pid] + _descendants(process.pid):
+            for pid in [process.pid] + descendants(process.pid):
                 for tid in _threads(pid):
                     try:
                         os.setpriority(os.PRIO_PROCESS, tid, ours)

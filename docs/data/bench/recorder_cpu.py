@@ -11,7 +11,6 @@ the graph's processes, and the recorder's share of each. Linux only.
 """
 
 import json
-import os
 import pathlib
 import re
 import shutil
@@ -22,26 +21,7 @@ import time
 from raed_ros import run_config
 from raed_ros.aurora.recorder import config_document
 from raed_ros.bench.graph import DEFAULTS
-
-TICK = os.sysconf('SC_CLK_TCK')
-
-
-def descendants(pid):
-    """Return the pids below ``pid``."""
-    try:
-        children = open(f'/proc/{pid}/task/{pid}/children').read().split()
-    except OSError:
-        return []
-    return [int(c) for c in children] + [d for c in children for d in descendants(int(c))]
-
-
-def cpu_s(pid):
-    """Return utime + stime of ``pid`` in seconds, or None once it is gone."""
-    try:
-        fields = open(f'/proc/{pid}/stat').read().rsplit(')', 1)[1].split()
-        return (int(fields[11]) + int(fields[12])) / TICK
-    except (OSError, IndexError):
-        return None
+from raed_ros.nodes.launcher import descendants, process_cpu_seconds
 
 
 def main(root, tag):
@@ -60,7 +40,7 @@ def main(root, tag):
     last, recorders = {}, set()
     while graph.poll() is None:
         for pid in [graph.pid] + descendants(graph.pid):
-            seconds = cpu_s(pid)
+            seconds = process_cpu_seconds(pid)
             if seconds is not None:
                 last[pid] = seconds
                 try:
