@@ -4,7 +4,7 @@
 # Unchanged from the paper: batch of 256 new controllers, SBX / polynomial
 # mutation (Table 1), training first at iteration 10 then every 10, the
 # networks of Tables 2 / 3, Adam's betas (Table 4).
-# Reduced budget: 60 iterations (paper 15000), target size 1000 (paper 8000;
+# Reduced budget: 180 iterations (paper 15000), target size 1000 (paper 8000;
 # l_alpha scaled by 8000 / 1000 so the size control reacts as fast, relative
 # to the target), each training on at most 512 random members for 10 epochs
 # (paper: the whole collection, up to 5000 epochs with early stopping).
@@ -20,11 +20,15 @@
 # scale (aurora.l_rescale_on_training, the earlier preset, still set as the
 # fallback) dropped 9-46% of the collection at every training, and RAED's never
 # reached its target in 60 iterations (docs/AURORA.md, "L").
+# 180 iterations, not the arrangement's 60 (issue 15): at 60 most air-hockey runs had not
+# converged and RAED's diversity was still rising; at 180 three of four probe runs
+# converged (docs/RESULTS.md, "Investigation: three times the iterations"), and the
+# sweep's price stays inside the 6 h a scenario sweep may take on 2 cores.
 /**:
   ros__parameters:
     scenario: air_hockey
     aurora:
-      iterations: 60
+      iterations: 180
       target_size: 1000
       l_alpha: 4.0e-05
       l_rescale_on_training: true
