@@ -64,6 +64,16 @@ class AuroraConfig:
     # ended at 514 of a target of 1000, the AE lost 9-27%; with this option both
     # reach the target at iteration 20 and keep it at every training.
     l_keep_size_on_training: bool = False
+    # Not in the paper (Algorithm 1 rebuilds only at a training): every this many
+    # iterations, an oversized collection is also rebuilt between trainings, with its
+    # current BDs, at the L the training rebuild would use (the size-keeping L when
+    # l_keep_size_on_training is set). The lab's AURORA code has the same container
+    # update with its own period T_C (update_container_period, 10 there, equal to the
+    # training period). 0: only at trainings. Why: between two trainings 10 batches
+    # add members at the BD space's frontier, novel at any L near the packing's
+    # spacing, so the collection overshoots its target by 25-40% at the CPU preset
+    # whatever alpha is; only a rebuild removes members.
+    container_update_period: int = 0
     # Run bookkeeping (not in the paper): checkpoint and metric cadence in iterations.
     checkpoint_every: int = 10
     # Metrics need a distraction-free re-evaluation of new members (see
@@ -90,6 +100,9 @@ class AuroraConfig:
                 raise ValueError(f'aurora.{name}: must be > 0, got {getattr(self, name)!r}')
         if not 0.0 <= self.l_rebuild_eps < 1.0:
             raise ValueError(f'aurora.l_rebuild_eps: must be in [0, 1), got {self.l_rebuild_eps}')
+        if self.container_update_period < 0:
+            raise ValueError('aurora.container_update_period: must be >= 0 (0: only at '
+                             f'trainings), got {self.container_update_period!r}')
         if self.l_alpha < 0.0:
             raise ValueError(f'aurora.l_alpha: must be >= 0, got {self.l_alpha!r}')
 

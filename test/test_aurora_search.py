@@ -251,6 +251,45 @@ def test_the_size_keeping_l_is_the_largest_that_keeps_the_members():
     assert threshold.size_keeping_threshold(duplicates, 3) == 0.0
 
 
+def _sizes_after_each_iteration(period, keep_size=True):
+    search = make_search(seed=5, iterations=40, container_update_period=period,
+                         l_rescale_on_training=True, l_keep_size_on_training=keep_size)
+    return [(report.iteration, report.collection_size, report.trained, report.rebuild_kept)
+            for report in (step(search) for _ in range(40))]
+
+
+def test_container_updates_between_trainings_hold_the_collection_at_its_target():
+    # Without them the collection overshoots between trainings; with a period of 2
+    # every even iteration that finds it oversized rebuilds it to the target.
+    target = 60
+    between = _sizes_after_each_iteration(period=0)
+    assert max(size for i, size, _, _ in between if i > 20) > 1.2 * target
+    assert all(kept is None for i, _, trained, kept in between if not trained)
+    held = _sizes_after_each_iteration(period=2)
+    for iteration, size, trained, kept in held:
+        if iteration > 20 and iteration % 2 == 0:
+            assert size <= target + 2, (iteration, size)
+        if kept is not None and not trained:
+            assert iteration % 2 == 0 and kept == size
+    assert any(kept is not None and not trained for _, _, trained, kept in held)
+    assert max(size for i, size, _, _ in held if i > 20) < max(
+        size for i, size, _, _ in between if i > 20)
+
+
+def test_a_container_update_without_size_keeping_re_adds_at_the_current_l():
+    # The lab's container update: the same BDs re-added at L (1 - eps), L unchanged;
+    # it keeps exactly the members that rebuild_mask keeps, in their order.
+    search = make_search(seed=5, iterations=40)
+    for _ in range(25):
+        step(search)
+    before = {name: value.copy() for name, value in search.collection.arrays().items()}
+    threshold_before = search.threshold
+    search.update_container()
+    kept = rebuild_mask(before['bds'], threshold_before * (1 - search.config.l_rebuild_eps))
+    assert search.threshold == threshold_before
+    assert np.array_equal(search.collection['episode_ids'], before['episode_ids'][kept])
+
+
 def test_bad_results_are_rejected_with_reasons_and_nothing_is_lost():
     search = make_search()
     for _ in range(3):
@@ -340,5 +379,7 @@ def test_config_rejects_bad_values():
         AuroraConfig(batch_size=3)
     with pytest.raises(ValueError, match='mutation_rate'):
         AuroraConfig(mutation_rate=2.0)
+    with pytest.raises(ValueError, match='container_update_period'):
+        AuroraConfig(container_update_period=-1)
     assert AuroraConfig().resolved_iterations('air_hockey') == 15000
     assert AuroraConfig().resolved_iterations('object_arrangement') == 4000

@@ -58,6 +58,26 @@ def test_work_pool_shares_by_credit_and_hands_back_a_lost_simulators_episodes():
     assert [s.identity for s in pool.live()] == ['b#h:3']
 
 
+def test_work_pool_sends_again_what_is_out_past_the_deadline_in_episode_order():
+    clock = Clock()
+    pool = work_pool.WorkPool(floor_s=5.0, factor=10.0, clock=clock)
+    pool.announce('a#h:1', 'a', taken=0, capacity=8, chunk_size=8, chunk_s=0.1)
+    simulator = pool.live()[0]
+    pool.assign([5, 3, 9])
+    clock.now = 2.0
+    pool.assign([1, 7])
+    clock.now = 4.0
+    pool.sent(simulator, 3)           # sent again: its deadline starts over
+    assert pool.overdue() == []
+    clock.now = 5.5
+    assert [(s.identity, e) for s, e in pool.overdue()] == [('a#h:1', [5, 9])]
+    clock.now = 7.5
+    assert [e for _, e in pool.overdue()] == [[1, 5, 7, 9]]
+    pool.finished(5)
+    clock.now = 9.5
+    assert [e for _, e in pool.overdue()] == [[1, 3, 7, 9]]
+
+
 def simulator_parameters(count):
     return {name: dict(SMALL_CHUNKS) for name in cell.simulator_names(count)}
 

@@ -172,6 +172,29 @@ def test_joint_state_fast_path_reads_only_the_exact_layout():
     assert wire.joint_state_positions(raw, convert.joint_names(8)) is None
 
 
+@pytest.mark.parametrize('frame_id', ['', 'a', 'abc', 'abcd', '/simulator_node_2#host:4711',
+                                      'caf\u00e9 \u2192 cell', 'x' * 300])
+def test_the_frame_id_read_at_its_offset_is_the_serializers(frame_id):
+    msg = JointState(name=convert.joint_names(4), position=[0.1] * 4)
+    msg.header.frame_id = frame_id
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 12, 345
+    data = serialize_message(msg)
+    assert wire.header_frame_id(data) == frame_id
+    assert wire.header_frame_id(data) == wire.read_header(data, JointState).header.frame_id
+    assert convert.command_addressee(data) == frame_id
+
+
+def test_the_frame_id_reader_declines_what_it_cannot_read_plainly():
+    data = serialize_message(JointState())
+    for bad in (data[:15], b'\x00\x00' + data[2:],                 # short; big endian
+                data[:12] + (10 ** 6).to_bytes(4, 'little') + data[16:],  # length past the end
+                data[:12] + b'\x00\x00\x00\x00' + data[16:],          # length 0: no NUL
+                data[:12] + b'\x02\x00\x00\x00\xff\x00' + data[18:],  # not UTF-8
+                bytearray(data), 'text', None):
+        assert wire.header_frame_id(bad) is None
+    assert convert.command_addressee(b'\x00\x01\x00\x00' + b'\xff' * 3) is None
+
+
 def test_an_addressed_command_reads_at_fixed_offsets_like_the_serializer():
     names = convert.joint_names(4)
     address = '/simulator_node#host:123'

@@ -62,7 +62,7 @@ class TellReport:
     missing: list             # episode ids asked for but never told
     trained: bool
     training: object          # the representation's fit report, or None
-    rebuild_kept: Optional[int]
+    rebuild_kept: Optional[int]  # members kept by a rebuild (training or container update)
     collection_size: int
     threshold: float
     network_s: float          # training + encoding
@@ -222,6 +222,9 @@ class Aurora:
             training = self.train()
             network_s += time.perf_counter() - tick
             trained, kept = True, len(self.collection)
+        elif self._container_update_due(batch.iteration):
+            self.update_container()
+            kept = len(self.collection)
         if self.threshold is not None:
             self.threshold = float(self.threshold_control.after_iteration(
                 self.threshold, self.collection.get('bds', np.zeros((0, 1))), self.config))
@@ -255,6 +258,26 @@ class Aurora:
         self.collection.rebuild(bds, rebuild_at)
         self.last_training = report
         return report
+
+    def update_container(self):
+        """
+        Rebuild the collection with its current BDs, as a training's rebuild would.
+
+        The container update between trainings (``aurora.container_update_period``):
+        the L control treats it as a training that did not move the BDs, so with
+        ``l_keep_size_on_training`` the rebuild keeps exactly the target size, and
+        otherwise it re-adds the members at the current ``L (1 - eps)``.
+        """
+        bds = self.collection['bds']
+        self.threshold = float(self.threshold_control.after_training(
+            self.threshold, bds, bds, self.config))
+        rebuild_at = self.threshold_control.rebuild_threshold(self.threshold, self.config)
+        self.collection.rebuild(bds, rebuild_at)
+
+    def _container_update_due(self, iteration):
+        period = self.config.container_update_period
+        return (period > 0 and iteration % period == 0 and self.threshold is not None
+                and len(self.collection) > self.config.target_size)
 
     def _validate(self, batch, episode_ids, observations, ground_truths):
         index = {int(i): n for n, i in enumerate(batch.episode_ids)}

@@ -205,8 +205,9 @@ _Stamp = collections.namedtuple('_Stamp', 'sec nanosec')
 
 def command_addressee(msg):
     """Return the simulator a serialized command is addressed to ('' = any), None if unreadable."""
-    if isinstance(msg, bytes) and msg[12:17] == b'\x01\x00\x00\x00\x00':
-        return ''    # CDR little-endian, empty frame_id: the common broadcast layout
+    address = wire.header_frame_id(msg)
+    if address is not None:
+        return address
     try:
         return wire.read_header(msg, JointState).header.frame_id
     except ValueError:

@@ -285,6 +285,11 @@ class EpisodeClient:
     def _complete(self):
         return len(self.completed) == len(self.outstanding)
 
+    def _settled(self):
+        # Every outstanding episode has its results or was given up on; counted,
+        # not scanned: this runs after every spin slice of a batch.
+        return len(self.completed) + len(self.gave_up - self.completed) >= len(self.outstanding)
+
     def evaluate(self, episode_ids, controllers, clean=False):
         """
         Run the episodes through the graph; return ``(ids, observations, truths)``.
@@ -357,8 +362,7 @@ class EpisodeClient:
             else:
                 lonely[0] = now
             progress.update(len(self.completed))
-            return self._complete() or all(
-                self._has_result(e) or (e in self.gave_up) for e in episode_ids)
+            return self._settled()
         subscriptions = self.subscriptions + (self.work_requests,)
         while not runtime.spin_until(self.executor, step, self.stop, LONELY_LOG_S,
                                      subscriptions):
@@ -380,8 +384,7 @@ class EpisodeClient:
             def finished():
                 self._resend_failed(publisher, controllers, sends)
                 progress.update(len(self.completed))
-                return self._complete() or all(
-                    self._has_result(e) or (e in self.gave_up) for e in episode_ids)
+                return self._settled()
             if runtime.spin_until(self.executor, finished, stop, timeout,
                                   self.subscriptions) or stop:
                 break

@@ -329,6 +329,33 @@ def joint_state_positions(data, names, frame_id=''):
     return _TIME.unpack_from(data, stamp_at), positions.unpack_from(data, positions_at)
 
 
+# A little-endian CDR message that starts with a std_msgs/Header: 4 bytes of
+# encapsulation, stamp (sec, nanosec), then frame_id as uint32 length (with its
+# NUL) and bytes.
+_FRAME_ID_AT = 16
+
+
+def header_frame_id(data):
+    """
+    Return the ``header.frame_id`` of little-endian CDR ``bytes``, or None if not plainly there.
+
+    A few microseconds, where :func:`read_header` takes the serializer's path:
+    the distraction node reads every command's address. None (not bytes, big
+    endian, a length that does not fit, no NUL, not UTF-8) means "ask
+    :func:`read_header`", which names what is wrong.
+    """
+    if not isinstance(data, bytes) or data[:2] != CDR_LE or len(data) < _FRAME_ID_AT:
+        return None
+    length = int.from_bytes(data[_FRAME_ID_AT - 4:_FRAME_ID_AT], 'little')
+    end = _FRAME_ID_AT + length - 1
+    if length < 1 or end >= len(data) or data[end] != 0:
+        return None
+    try:
+        return data[_FRAME_ID_AT:end].decode()
+    except UnicodeDecodeError:
+        return None
+
+
 @decoder
 def read_header(data, msg_type):
     """Return only the ``header`` of a serialized message of a type that starts with one."""

@@ -92,15 +92,21 @@ class WorkPool:
         now = self.clock()
         late = []
         for simulator in self.live():
-            episodes = sorted(e for e, sent in simulator.out.items()
-                              if now - sent > self.deadline(simulator))
+            deadline = self.deadline(simulator)
+            episodes = []
+            # ``out`` is in order of sending (see sent), so the late ones lead it.
+            for episode_id, sent in simulator.out.items():
+                if now - sent <= deadline:
+                    break
+                episodes.append(episode_id)
             if episodes:
-                late.append((simulator, episodes))
+                late.append((simulator, sorted(episodes)))
         return late
 
     def sent(self, simulator, episode_id):
-        """Note one command addressed to ``simulator``."""
+        """Note one command addressed to ``simulator`` (``out`` stays in order of sending)."""
         simulator.sent += 1
+        simulator.out.pop(episode_id, None)
         simulator.out[episode_id] = self.clock()
 
     def assign(self, queue):
