@@ -35,7 +35,7 @@
       threads: null
       kl_bd: sample
     aurora:
-      iterations: 60
+      iterations: 180
       batch_size: 256
       target_size: 1000
       first_training_iteration: 10
