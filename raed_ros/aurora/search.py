@@ -252,10 +252,7 @@ class Aurora:
         report = self.representation.fit(controllers, observations)
         bds = np.asarray(self.representation.encode(controllers, observations), dtype=np.float64)
         bds = np.where(np.isfinite(bds), bds, 0.0)
-        self.threshold = float(self.threshold_control.after_training(
-            self.threshold, self.collection['bds'], bds, self.config))
-        rebuild_at = self.threshold_control.rebuild_threshold(self.threshold, self.config)
-        self.collection.rebuild(bds, rebuild_at)
+        self._rebuild(self.collection['bds'], bds)
         self.last_training = report
         return report
 
@@ -269,10 +266,14 @@ class Aurora:
         otherwise it re-adds the members at the current ``L (1 - eps)``.
         """
         bds = self.collection['bds']
+        self._rebuild(bds, bds)
+
+    def _rebuild(self, old_bds, new_bds):
+        """Set L for the members' new BDs (the L control's rule) and re-add them at it."""
         self.threshold = float(self.threshold_control.after_training(
-            self.threshold, bds, bds, self.config))
+            self.threshold, old_bds, new_bds, self.config))
         rebuild_at = self.threshold_control.rebuild_threshold(self.threshold, self.config)
-        self.collection.rebuild(bds, rebuild_at)
+        self.collection.rebuild(new_bds, rebuild_at)
 
     def _container_update_due(self, iteration):
         period = self.config.container_update_period

@@ -282,9 +282,6 @@ class EpisodeClient:
     def _has_result(self, episode_id):
         return all(episode_id in received for received in self.required)
 
-    def _complete(self):
-        return len(self.completed) == len(self.outstanding)
-
     def _settled(self):
         # Every outstanding episode has its results or was given up on; counted,
         # not scanned: this runs after every spin slice of a batch.
