@@ -9,6 +9,7 @@ collection of the uninterrupted sweep (same seed: seeds depend only on
 method, level and repetition).
 """
 
+import json
 import math
 import os
 import signal
@@ -21,7 +22,7 @@ import numpy as np
 import pytest
 
 from raed_ros import cli
-from raed_ros.experiment import learning_curve, plan, scheduler, summary
+from raed_ros.experiment import diagnostics, learning_curve, plan, scheduler, summary
 
 TINY = """/**:
   ros__parameters:
@@ -188,3 +189,26 @@ def test_runs_are_pinned_to_disjoint_cores():
     assert subprocess.run(probe, preexec_fn=lambda: os.sched_setaffinity(0, groups[-1]),
                           capture_output=True, text=True, check=True).stdout.strip() \
         == str(groups[-1])
+
+
+def test_the_no_move_map_tells_an_encoder_of_observations_from_one_of_controllers(
+        sweep, capsys):
+    _, out = sweep
+    found = {method: diagnostics.no_move_map(
+        summary.runs_dir(out) / f'{method}_p0.000_rep0', count=96, seed=3, workers=1)
+        for method in ('ae', 'raed')}
+    ae, raed = found['ae'], found['raed']
+    # The same random controllers in the same cell: the same share misses the puck.
+    assert ae['share_no_move'] == raed['share_no_move'] and 0 < ae['share_no_move'] < 1
+    # No-move controllers share one observation, so the AE gives them (nearly) one BD;
+    # RAED's encoder sees the controllers and spreads them like the moving ones.
+    assert ae['bd_spread_no_move'] < 0.05 * ae['bd_spread_moving']
+    assert raed['bd_spread_no_move'] > 0.1 * raed['bd_spread_moving']
+    for result in found.values():
+        assert 1 <= result['fill_size'] <= 96 and 0 <= result['fill_no_move'] <= 1
+    assert diagnostics.no_move_map(summary.runs_dir(out) / 'raed_p0.000_rep0', count=96,
+                                   seed=3, workers=1) == raed
+    assert cli.main(['experiment', '--no-move-map',
+                     str(summary.runs_dir(out) / 'ae_p0.000_rep0')]) == 0
+    line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert line['run'] == 'ae_p0.000_rep0' and line['controllers'] == 4000

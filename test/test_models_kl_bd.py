@@ -83,3 +83,35 @@ def test_the_mean_option_gives_the_mean():
 def test_kl_bd_is_a_checked_training_setting():
     with pytest.raises(ValueError, match='training.kl_bd'):
         TrainingConfig(kl_bd='median')
+
+
+def test_the_sweep_reports_how_much_of_a_kl_bd_is_noise(tmp_path):
+    from raed_ros.experiment import diagnostics
+    controllers, observations = data(n=80, seed=5)
+    for method in ('raed-kl', 'raed'):
+        rep = make_representation(method, 'object_arrangement', QUICK, seed=3)
+        rep.fit(controllers, observations)
+        run_dir = tmp_path / 'runs' / f'{method}_p1.000_rep0'
+        run_dir.mkdir(parents=True)
+        rep.save(run_dir / 'model.pt')
+        np.savez(run_dir / 'collection.npz', controllers=controllers, observations=observations)
+    found = diagnostics.latent_distribution(tmp_path / 'runs' / 'raed-kl_p1.000_rep0')
+    mean, sigma = rep_kl_distribution(tmp_path / 'runs' / 'raed-kl_p1.000_rep0', controllers)
+    assert found['encoder_sigma'] == pytest.approx(float(np.median(sigma)))
+    assert found['latent_mean_spread'] == pytest.approx(
+        float(np.sqrt(((mean - mean.mean(0)) ** 2).mean())))
+    assert diagnostics.latent_distribution(tmp_path / 'runs' / 'raed_p1.000_rep0') is None
+    # Cached per run: computed once, then read back even without the model.
+    first = diagnostics.cached_diagnostics(tmp_path, 'raed-kl_p1.000_rep0', tmp_path / 'runs')
+    assert set(first) == set(diagnostics.KEYS) and first['encoder_sigma'] > 0
+    (tmp_path / 'runs' / 'raed-kl_p1.000_rep0' / 'model.pt').unlink()
+    assert diagnostics.cached_diagnostics(tmp_path, 'raed-kl_p1.000_rep0',
+                                          tmp_path / 'runs') == first
+    other = diagnostics.cached_diagnostics(tmp_path, 'raed_p1.000_rep0', tmp_path / 'runs')
+    assert other['encoder_sigma'] is None and other['latent_mean_spread'] is None
+    assert other['relative_prediction_error'] > 0
+
+
+def rep_kl_distribution(run_dir, controllers):
+    from raed_ros.models import Representation
+    return Representation.load(run_dir / 'model.pt').encode_distribution(controllers)

@@ -60,9 +60,12 @@ def cells_table(rows):
     both = scenario == 'object_arrangement'
     header = ['method', 'p', 'runs', 'diversity', 'no-move %']
     header += ['not-both %'] if both else []
+    # RAED-KLPENALTY's BDs are draws from N(mean, sigma^2): how much of them is noise.
+    latent = any(r.get('encoder_sigma') is not None for r in rows)
     header += ['diversity as happened', 'no-move % as happened', 'collection size',
-               'size / target, last fifth', 'prediction error / mean image', 'iterations',
-               'converged', 'wall per run']
+               'size / target, last fifth', 'prediction error / mean image']
+    header += ['encoder sigma', 'spread of means'] if latent else []
+    header += ['iterations', 'converged', 'wall per run']
     lines = ['| ' + ' | '.join(header) + ' |', '|' + ' --- |' * len(header)]
     for method in figures.methods_in(rows):
         for level in sorted({r['level'] for r in rows if r['method'] == method}):
@@ -76,8 +79,11 @@ def cells_table(rows):
                       _cell([r['no_move_as_happened'] for r in chosen], 100.0, 2),
                       _cell([r['collection_size'] for r in chosen], digits=0),
                       size_band_cell(chosen),
-                      _cell([r.get('relative_prediction_error') for r in chosen], digits=2),
-                      _cell([r['iterations'] for r in chosen], digits=0),
+                      _cell([r.get('relative_prediction_error') for r in chosen], digits=2)]
+            if latent:
+                cells += [_cell([r.get('encoder_sigma') for r in chosen], digits=2),
+                          _cell([r.get('latent_mean_spread') for r in chosen], digits=2)]
+            cells += [_cell([r['iterations'] for r in chosen], digits=0),
                       converged_cell(chosen),
                       format_duration(np.median([r['wall_s'] for r in chosen]))]
             lines.append('| ' + ' | '.join(cells) + ' |')

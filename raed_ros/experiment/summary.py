@@ -25,8 +25,12 @@ PRECISION_COLUMNS = ('device', 'dtype', 'threads', 'cpu_model', 'cpu_bf16')
 # band, raed_ros.aurora.recorder.convergence_of).
 CONVERGENCE_COLUMNS = ('converged', 'diversity_change', 'collection_size_change',
                        'size_band_low', 'size_band_high')
+# What the representation learned (raed_ros.experiment.diagnostics): the prediction
+# error against the mean image, and for RAED-KLPENALTY the encoder's sigma and the
+# spread of its means (how much of a sampled BD is noise).
+DIAGNOSTIC_COLUMNS = diagnostics.KEYS
 COLUMNS = (('scenario', 'method', 'level', 'rep', 'seed') + METRIC_COLUMNS
-           + ('collection_size', 'iterations', 'wall_s', 'relative_prediction_error')
+           + ('collection_size', 'iterations', 'wall_s') + DIAGNOSTIC_COLUMNS
            + CONVERGENCE_COLUMNS + PRECISION_COLUMNS + ('run',))
 _RUN_NAME = re.compile(r'^(?P<method>[a-z-]+)_p(?P<level>\d\.\d{3})_rep(?P<rep>\d+)$')
 
@@ -54,7 +58,8 @@ def row_from_summary(name, summary):
     row.update({key: _metric(summary, key) for key in METRIC_COLUMNS})
     row.update(collection_size=int(summary['collection_size']),
                iterations=int(summary['iterations']), wall_s=float(summary['wall_s']),
-               relative_prediction_error=summary.get('relative_prediction_error'), run=name)
+               run=name)
+    row.update({key: summary.get(key) for key in DIAGNOSTIC_COLUMNS})
     precision = summary.get('precision') or {}
     row.update({key: precision.get(key) for key in PRECISION_COLUMNS})
     convergence = summary.get('convergence') or {}
@@ -71,7 +76,7 @@ def collect_rows(out_dir):
     Return the rows of every finished run under ``out_dir/runs``, sorted.
 
     Runs that kept their model and collection also get the representation's
-    relative prediction error (:mod:`raed_ros.experiment.diagnostics`).
+    diagnostics (:mod:`raed_ros.experiment.diagnostics`).
     """
     rows = []
     folder = runs_dir(out_dir)
@@ -82,8 +87,7 @@ def collect_rows(out_dir):
                 summary['convergence'] = recorder.convergence_of(run_dir / 'metrics.csv')
             row = row_from_summary(run_dir.name, summary)
             if (run_dir / 'model.pt').is_file() and (run_dir / 'collection.npz').is_file():
-                row['relative_prediction_error'] = diagnostics.cached_relative_error(
-                    out_dir, run_dir.name, folder)
+                row.update(diagnostics.cached_diagnostics(out_dir, run_dir.name, folder))
             rows.append(row)
     rows.sort(key=lambda r: (r['scenario'], r['method'], r['level'], r['rep']))
     return rows
@@ -103,9 +107,9 @@ def write_csv(rows, path):
 
 def read_csv(path):
     """Read summary.csv back, numbers as numbers, blanks as None."""
-    numeric = set(METRIC_COLUMNS) | {'level', 'wall_s', 'relative_prediction_error',
-                                     'diversity_change', 'collection_size_change',
-                                     'size_band_low', 'size_band_high'}
+    numeric = set(METRIC_COLUMNS) | set(DIAGNOSTIC_COLUMNS) | {
+        'level', 'wall_s', 'diversity_change', 'collection_size_change', 'size_band_low',
+        'size_band_high'}
     integers = {'rep', 'seed', 'collection_size', 'iterations', 'threads'}
     booleans = {'converged'}
     rows = []

@@ -22,7 +22,7 @@ import time
 
 from raed_ros import paper
 from raed_ros import run_config as run_config_io
-from raed_ros.experiment import data, figures, plan, report, runs, scheduler, summary
+from raed_ros.experiment import data, diagnostics, figures, plan, report, runs, scheduler, summary
 
 _PACKAGE_ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -74,11 +74,19 @@ def add_arguments(parser):
     parser.add_argument('--block', metavar='NAME',
                         help='with --results: the generated block to replace '
                         '(default: the scenario)')
+    parser.add_argument('--no-move-map', metavar='RUN', nargs='+',
+                        help='only print, per finished run folder (with its model), how its '
+                        'BDs place random no-move controllers (JSON lines; '
+                        'raed_ros.experiment.diagnostics.no_move_map)')
 
 
 def main(args):
     """Run the sweep (or only its report); return 0 when every run succeeded."""
     try:
+        if getattr(args, 'no_move_map', None):
+            for run_dir in args.no_move_map:
+                print(json.dumps(diagnostics.no_move_map(run_dir)), flush=True)
+            return 0
         if args.report:
             return write_report(pathlib.Path(args.report), args.results, args.figures_to,
                                 args.block, getattr(args, 'export', None))
