@@ -212,3 +212,6 @@ def test_the_no_move_map_tells_an_encoder_of_observations_from_one_of_controller
                      str(summary.runs_dir(out) / 'ae_p0.000_rep0')]) == 0
     line = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert line['run'] == 'ae_p0.000_rep0' and line['controllers'] == 4000
+    # A folder that is no finished run: a clear error, exit status 2.
+    assert cli.main(['experiment', '--no-move-map', str(out)]) == 2
+    assert 'not a finished run with its model' in capsys.readouterr().err

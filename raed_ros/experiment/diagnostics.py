@@ -112,6 +112,11 @@ def no_move_map(run_dir, count=4000, seed=0, workers=None):
     from raed_ros.cell import scenario_spec, Simulator
     from raed_ros.models import Representation
     run_dir = pathlib.Path(run_dir)
+    needed = ('summary.json', 'config.yaml', 'model.pt')
+    missing = [name for name in needed if not (run_dir / name).is_file()]
+    if missing:
+        raise ValueError(f'{run_dir}: not a finished run with its model '
+                         f'(missing {", ".join(missing)})')
     run = json.loads((run_dir / 'summary.json').read_text())
     config = run_config.load(run_dir / 'config.yaml')
     rng = np.random.default_rng(seed)
