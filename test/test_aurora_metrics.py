@@ -2,6 +2,7 @@
 
 import math
 
+from hypothesis import given, settings, strategies as st
 import numpy as np
 import pytest
 
@@ -124,3 +125,37 @@ def test_too_short_a_curve_cannot_tell():
     result = metrics.convergence([1, 2], {'diversity': [None, 1.0], 'collection_size': [5, 5]})
     assert result['converged'] is None and result['diversity_change'] is None
     assert metrics.convergence([], {'diversity': []})['converged'] is None
+
+
+def test_a_run_says_when_it_settled():
+    # Diversity measured every 10 iterations reaches its final 1.2 at 40 (at 30 it is
+    # 8% below); the size climbs 20 per iteration to 1000 at 45, so it is inside 3%
+    # from 44 (980) on: the run settled at 44, the later of the two.
+    it, diversity = _curve(1.2, 0.01, settle_at=40)
+    _, size = _curve(1000.0, 20.0, settle_at=45)
+    diversity = [d if i % 10 == 0 else None for i, d in zip(it, diversity)]
+    assert metrics.convergence(it, {'diversity': diversity,
+                                    'collection_size': size})['settled_at'] == 44
+    # A dip outside the band late in the run moves the settling point past it.
+    size[55] = 900.0
+    assert metrics.convergence(it, {'diversity': diversity,
+                                    'collection_size': size})['settled_at'] == 57
+    # A curve that never leaves the band settled at its first measurement.
+    assert metrics.convergence(it, {'diversity': np.full(60, 1.0)})['settled_at'] == 1
+    assert metrics.convergence([1, 2], {'diversity': [None, 1.0]})['settled_at'] is None
+
+
+@settings(max_examples=200, deadline=None)
+@given(values=st.lists(st.floats(0.5, 1.5), min_size=2, max_size=40),
+       every=st.integers(1, 7))
+def test_a_run_converged_exactly_when_it_settled_before_its_window(values, every):
+    # The two views of one rule: converged <=> settled at or before the last
+    # measurement ahead of the window (or at the first one when none is ahead).
+    iterations = np.arange(1, len(values) * every + 1)
+    curve = np.full(len(iterations), np.nan)
+    curve[every - 1::every] = values
+    result = metrics.convergence(iterations, {'diversity': curve})
+    measured = iterations[np.isfinite(curve)]
+    ahead = measured[measured < result['window'][0]]
+    anchor = ahead.max() if len(ahead) else measured.min()
+    assert result['converged'] == (result['settled_at'] <= anchor)

@@ -121,3 +121,21 @@ def test_settings_table_states_every_departure_from_the_defaults():
     assert '| `aurora.batch_size` | 256 | 256 |' in table  # key setting, kept
     assert '| `training.max_train_samples` | 2000 | None |' in table
     assert 'cell.hz' not in table and 'seed' not in table  # unchanged / per run
+
+
+def test_the_table_says_when_runs_settled_once_they_record_it(tmp_path):
+    # A run with curves in metrics.csv and no settling point in its summary.json
+    # (a run made before the field existed) gets it from its curves.
+    run_dir = _write_run(tmp_path, 'raed_p1.000_rep0', 'raed', 1.0, 11, 0.5, 0.02)
+    lines = ['iteration,collection_size,diversity']
+    lines += [f'{i},{min(100, 10 * i)},{"" if i % 2 else min(1.0, 0.1 * i)}'
+              for i in range(1, 21)]
+    (run_dir / 'metrics.csv').write_text('\n'.join(lines) + '\n')
+    rows = summary.collect_rows(tmp_path)
+    # Diversity reaches 1.0 at 10 and the size 100 at 10: both inside 3% from 10 on.
+    assert rows[0]['settled_at'] == 10
+    assert summary.read_csv(summary.write_csv(rows, tmp_path / 'summary.csv')) == rows
+    assert 'settled at' in report.cells_table(rows).splitlines()[0]
+    assert '| 10 |' in report.cells_table(rows)
+    # Older sweeps (no settling points recorded) keep their columns.
+    assert 'settled at' not in report.cells_table(_rows({'ae': [0.1, 0.2]}))

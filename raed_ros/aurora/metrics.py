@@ -87,6 +87,17 @@ CONVERGENCE_SHARE = 0.2
 CURVE_KEYS = ('diversity', 'collection_size')
 
 
+def _settled_index(values, tolerance):
+    """Return the first index from which every value lies within ``tolerance`` of the last."""
+    final = values[-1]
+    if final == 0.0:
+        inside = values == 0.0
+    else:
+        inside = np.abs(values - final) / abs(final) < tolerance
+    outside = np.flatnonzero(~inside)
+    return int(outside[-1]) + 1 if len(outside) else 0
+
+
 def _largest_relative_change(values):
     values = np.asarray([v for v in values if v is not None and np.isfinite(v)], dtype=float)
     if len(values) < 2:
@@ -105,22 +116,33 @@ def convergence(iterations, curves, tolerance=CONVERGENCE_TOLERANCE,
     ``iterations`` (N,) and ``curves`` {name: (N,) values, None / NaN where not
     measured}, normally CURVE_KEYS. The window is the iterations after
     ``(1 - share) x`` the last one. Returns ``{'converged', 'tolerance', 'window',
-    name + '_change': largest |value - final| / |final| in the window}``;
-    ``converged`` is None when a curve has fewer than two measured values there
-    (too short a run to tell).
+    name + '_change': largest |value - final| / |final| in the window,
+    'settled_at'}``; ``converged`` is None when a curve has fewer than two measured
+    values there (too short a run to tell).
+
+    ``settled_at`` is the first measured iteration from which every curve stays
+    within the tolerance of its final value to the end (a settling time, None when
+    a curve has fewer than two measured values). It says how long a run needs, not
+    only whether this one was long enough: the run converged exactly when it
+    settled at or before the last measurement ahead of its window.
     """
     iterations = np.asarray(iterations, dtype=float)
-    result = {'tolerance': tolerance, 'converged': None, 'window': None}
+    result = {'tolerance': tolerance, 'converged': None, 'window': None, 'settled_at': None}
     if not len(iterations):
         return result
     last = float(iterations.max())
     start = last * (1.0 - share)
     window = iterations >= start
     result['window'] = [int(np.ceil(start)), int(last)]
-    verdicts = []
+    verdicts, settled = [], []
     for name, values in curves.items():
         values = np.asarray([np.nan if v is None else v for v in values], dtype=float)
         measured = np.isfinite(values)
+        if measured.sum() >= 2:
+            at = iterations[measured]
+            settled.append(int(at[_settled_index(values[measured], tolerance)]))
+        else:
+            settled.append(None)
         inside = window & measured
         before = np.flatnonzero(~window & measured)
         if len(before):
@@ -130,4 +152,6 @@ def convergence(iterations, curves, tolerance=CONVERGENCE_TOLERANCE,
         verdicts.append(None if change is None else change < tolerance)
     if verdicts and all(v is not None for v in verdicts):
         result['converged'] = bool(all(verdicts))
+    if settled and all(s is not None for s in settled):
+        result['settled_at'] = max(settled)
     return result

@@ -65,7 +65,10 @@ def cells_table(rows):
     header += ['diversity as happened', 'no-move % as happened', 'collection size',
                'size / target, last fifth', 'prediction error / mean image']
     header += ['encoder sigma', 'spread of means'] if latent else []
-    header += ['iterations', 'converged', 'wall per run']
+    # When each run settled (metrics.convergence): recorded by runs since issue 15's
+    # convergence study, so older sweeps' tables keep their columns.
+    settled = any(r.get('settled_at') is not None for r in rows)
+    header += ['iterations', 'converged'] + (['settled at'] if settled else []) + ['wall per run']
     lines = ['| ' + ' | '.join(header) + ' |', '|' + ' --- |' * len(header)]
     for method in figures.methods_in(rows):
         for level in sorted({r['level'] for r in rows if r['method'] == method}):
@@ -84,8 +87,10 @@ def cells_table(rows):
                 cells += [_cell([r.get('encoder_sigma') for r in chosen], digits=2),
                           _cell([r.get('latent_mean_spread') for r in chosen], digits=2)]
             cells += [_cell([r['iterations'] for r in chosen], digits=0),
-                      converged_cell(chosen),
-                      format_duration(np.median([r['wall_s'] for r in chosen]))]
+                      converged_cell(chosen)]
+            if settled:
+                cells.append(_cell([r.get('settled_at') for r in chosen], digits=0))
+            cells += [format_duration(np.median([r['wall_s'] for r in chosen]))]
             lines.append('| ' + ' | '.join(cells) + ' |')
     return '\n'.join(lines)
 
@@ -210,7 +215,10 @@ def markdown(rows, figure_links, command=None, session_wall_s=None, jobs=1, iter
               'Every (method, p), median [q1, q3] over repetitions (metrics on the '
               'distraction-free re-evaluation unless marked "as happened"; converged: '
               'diversity and collection size within 3% of the final value over the last '
-              'fifth of the run):', cells_table(rows),
+              'fifth of the run' + ('; settled at: the first iteration from which both '
+                                    'stay within 3% of their final value'
+                                    if any(r.get('settled_at') is not None for r in rows)
+                                    else '') + '):', cells_table(rows),
               'Trend over p per method (mean of the per-repetition least-squares slopes, '
               'Student t 95% interval over repetitions; flat = the interval contains 0):',
               trend.trends_table(rows),

@@ -24,7 +24,7 @@ PRECISION_COLUMNS = ('device', 'dtype', 'threads', 'cpu_model', 'cpu_bf16')
 # largest collection size over its last fifth relative to the target (the L control's
 # band, raed_ros.aurora.recorder.convergence_of).
 CONVERGENCE_COLUMNS = ('converged', 'diversity_change', 'collection_size_change',
-                       'size_band_low', 'size_band_high')
+                       'size_band_low', 'size_band_high', 'settled_at')
 # What the representation learned (raed_ros.experiment.diagnostics): the prediction
 # error against the mean image, and for RAED-KLPENALTY the encoder's sigma and the
 # spread of its means (how much of a sampled BD is noise).
@@ -67,7 +67,8 @@ def row_from_summary(name, summary):
     row.update(converged=convergence.get('converged'),
                diversity_change=convergence.get('diversity_change'),
                collection_size_change=convergence.get('collection_size_change'),
-               size_band_low=band[0], size_band_high=band[1])
+               size_band_low=band[0], size_band_high=band[1],
+               settled_at=convergence.get('settled_at'))
     return row
 
 
@@ -83,8 +84,12 @@ def collect_rows(out_dir):
     for run_dir in sorted(folder.iterdir()) if folder.is_dir() else ():
         summary = runs.read_summary(run_dir)
         if summary is not None and _RUN_NAME.match(run_dir.name):
-            if (run_dir / 'metrics.csv').is_file() and 'convergence' not in summary:
-                summary['convergence'] = recorder.convergence_of(run_dir / 'metrics.csv')
+            if (run_dir / 'metrics.csv').is_file() and 'settled_at' not in (
+                    summary.get('convergence') or {}):
+                # Runs that predate a convergence field get it from their curves.
+                summary['convergence'] = {
+                    **recorder.convergence_of(run_dir / 'metrics.csv'),
+                    **(summary.get('convergence') or {})}
             row = row_from_summary(run_dir.name, summary)
             if (run_dir / 'model.pt').is_file() and (run_dir / 'collection.npz').is_file():
                 row.update(diagnostics.cached_diagnostics(out_dir, run_dir.name, folder))
@@ -110,7 +115,7 @@ def read_csv(path):
     numeric = set(METRIC_COLUMNS) | set(DIAGNOSTIC_COLUMNS) | {
         'level', 'wall_s', 'diversity_change', 'collection_size_change', 'size_band_low',
         'size_band_high'}
-    integers = {'rep', 'seed', 'collection_size', 'iterations', 'threads'}
+    integers = {'rep', 'seed', 'collection_size', 'iterations', 'threads', 'settled_at'}
     booleans = {'converged'}
     rows = []
     with open(path, newline='') as handle:
