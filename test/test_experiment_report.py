@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pytest
 
+from raed_ros.aurora import metrics
 from raed_ros.experiment import figures, progress, report, summary
 
 
@@ -139,3 +140,42 @@ def test_the_table_says_when_runs_settled_once_they_record_it(tmp_path):
     assert '| 10 |' in report.cells_table(rows)
     # Older sweeps (no settling points recorded) keep their columns.
     assert 'settled at' not in report.cells_table(_rows({'ae': [0.1, 0.2]}))
+
+
+def test_the_stopping_table_says_how_the_runs_stood_at_shorter_lengths():
+    # Two runs measured every 10 iterations up to 60: run 0's diversity rises to
+    # iteration 40 and then stays, run 1's rises to the end; both sizes stay at 100.
+    iterations = list(range(10, 61, 10))
+    curves = {}
+    for rep, plateau in enumerate((40, 60)):
+        curves[f'raed{rep}'] = {'iteration': iterations, 'collection_size': [100.0] * 6,
+                                'diversity': [0.1 * min(it, plateau) / 10 for it in iterations],
+                                'no_move': [0.5 - it / 200 + 0.1 * rep for it in iterations]}
+    assert report.stopping_points(curves) == iterations
+    # At its own end a run's verdict is its convergence over the whole curve.
+    whole = metrics.convergence(iterations, {k: curves['raed0'][k] for k in metrics.CURVE_KEYS})
+    verdict, diversity, no_move = report.stopped_at(curves['raed0'], 60)
+    assert verdict == whole and verdict['converged'] is True
+    assert diversity == pytest.approx(0.4) and no_move == pytest.approx(0.2)
+    # Cut at 30, run 0 was still rising (0.2 at 20, 0.3 at 30), so not converged.
+    verdict, diversity, _ = report.stopped_at(curves['raed0'], 30)
+    assert verdict['converged'] is False and diversity == pytest.approx(0.3)
+    assert report.stopped_at(curves['raed1'], 60)[0]['converged'] is False
+    rows = [{'scenario': 'air_hockey', 'method': 'raed', 'level': 1.0, 'rep': rep,
+             'run': f'raed{rep}', 'settled_at': 40 if rep == 0 else 60} for rep in (0, 1)]
+    table = report.stopping_table(rows, curves).splitlines()
+    assert len(table) == 2 + 6
+    assert table[-1] == '| RAED | 1 | 60 | 2 | 1 / 2 | 0.500 [0.450, 0.550] | 25.0 [22.5, 27.5] |'
+    assert table[4].startswith('| RAED | 1 | 30 | 2 | 0 / 2 | 0.300 ')
+
+
+def test_the_curves_figure_adds_a_no_move_row_where_runs_record_it(tmp_path):
+    import matplotlib.image
+    rows = [{'scenario': 'air_hockey', 'method': 'raed', 'level': 0.0, 'run': 'raed0',
+             'converged': True}]
+    curve = {'iteration': [10, 20], 'collection_size': [50.0, 100.0], 'diversity': [0.5, 0.6]}
+    heights = []
+    for name, extra in (('two', {}), ('three', {'no_move': [0.4, None]})):
+        path = figures.curves_figure(rows, {'raed0': {**curve, **extra}}, tmp_path / f'{name}.png')
+        heights.append(matplotlib.image.imread(str(path)).shape[0])
+    assert heights[1] / heights[0] == pytest.approx(1.5, rel=0.02)

@@ -223,37 +223,45 @@ def all_figures(rows, runs_folder, folder, curves=None, examples=None):
 
 def curves_figure(rows, curves, path):
     """
-    Per-run curves: diversity and collection size over iterations, per method.
+    Per-run curves: diversity, collection size and no-move share over iterations.
 
     ``curves`` maps a run name to its curves (``iteration``, ``diversity``,
-    ``collection_size`` lists; None where not measured). One column per method,
-    one line per run, coloured by its stochasticity level; runs marked converged
-    in ``rows`` are solid, the others dashed.
+    ``collection_size`` and, where recorded, ``no_move`` lists; None where not
+    measured). One column per method, one line per run, coloured by its
+    stochasticity level; runs marked converged in ``rows`` are solid, the others
+    dashed. The no-move row shows what a falling diversity is made of (in air
+    hockey, controllers that miss the puck filling the collection).
     """
     with_curves = {r['method'] for r in rows if r['run'] in curves}
     methods = [m for m in methods_in(rows) if m in with_curves]
     if not methods:
         return None
-    figure = Figure(figsize=(3.6 * len(methods), 5.6))
-    grid = np.array(figure.subplots(2, len(methods), squeeze=False))
+    keys = ['diversity', 'collection_size']
+    keys += ['no_move'] if any(curves[r['run']].get('no_move') for r in rows
+                               if r['run'] in curves) else []
+    figure = Figure(figsize=(3.6 * len(methods), 2.8 * len(keys)))
+    grid = np.array(figure.subplots(len(keys), len(methods), squeeze=False))
     colour_map = matplotlib.colormaps['viridis']
     for column, method in enumerate(methods):
         for row in (r for r in rows if r['method'] == method and r['run'] in curves):
             curve = curves[row['run']]
             style = '-' if row.get('converged') else '--'
             colour = colour_map(0.9 * float(row['level']))
-            for line, key in enumerate(('diversity', 'collection_size')):
-                pairs = [(i, v) for i, v in zip(curve['iteration'], curve.get(key, []))
+            for line, key in enumerate(keys):
+                scale = 100.0 if key == 'no_move' else 1.0
+                pairs = [(i, scale * v) for i, v in zip(curve['iteration'], curve.get(key) or [])
                          if v is not None and np.isfinite(v)]
                 if pairs:
                     grid[line, column].plot(*zip(*pairs), style, color=colour, lw=0.9,
                                             alpha=0.8)
         grid[0, column].set_title(LABELS[method], fontsize=9)
-        grid[1, column].set_xlabel('iteration')
+        grid[-1, column].set_xlabel('iteration')
         for axes in grid[:, column]:
             axes.grid(alpha=0.3)
     grid[0, 0].set_ylabel('diversity')
     grid[1, 0].set_ylabel('collection size')
+    if 'no_move' in keys:
+        grid[2, 0].set_ylabel('no-move %')
     levels = sorted({float(r['level']) for r in rows})
     for level in levels:
         grid[0, -1].plot([], [], color=colour_map(0.9 * level), label=f'p = {level:g}')

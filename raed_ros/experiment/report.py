@@ -14,6 +14,7 @@ import re
 import numpy as np
 
 from raed_ros import paper
+from raed_ros.aurora import metrics
 from raed_ros.experiment import figures, plan, trend
 from raed_ros.experiment.progress import format_duration
 
@@ -128,6 +129,58 @@ def precision_line(rows):
     return 'Training precision: ' + '; '.join(parts) + '.'
 
 
+# How the runs stood had they stopped earlier (issue 15, "if convergence needs more,
+# say how much"): STOPPING_POINTS run lengths evenly spaced up to the runs' end.
+STOPPING_POINTS = 6
+
+
+def stopping_points(curves, count=STOPPING_POINTS):
+    """Return ``count`` run lengths up to the shortest run's last measured iteration."""
+    ends = [c['iteration'][-1] for c in curves.values() if c.get('iteration')]
+    if not ends:
+        return []
+    last = min(ends)
+    return sorted({int(round(last * k / count)) for k in range(1, count + 1)})
+
+
+def stopped_at(curve, length):
+    """
+    Return (convergence, diversity, no_move) of ``curve`` cut at iteration ``length``.
+
+    The verdict is :func:`metrics.convergence` of the measured diversity and collection
+    size up to ``length``, so at the run's own end it is the run's recorded verdict;
+    diversity and no-move are the last measured values at or before ``length``.
+    """
+    keep = [i for i, it in enumerate(curve['iteration']) if it <= length]
+    cut = {name: [curve[name][i] for i in keep] if name in curve else [None] * len(keep)
+           for name in metrics.CURVE_KEYS + ('no_move',)}
+    verdict = metrics.convergence([curve['iteration'][i] for i in keep],
+                                  {name: cut[name] for name in metrics.CURVE_KEYS})
+
+    def last(values):
+        measured = [v for v in values if v is not None and np.isfinite(v)]
+        return measured[-1] if measured else None
+    return verdict, last(cut['diversity']), last(cut['no_move'])
+
+
+def stopping_table(rows, curves):
+    """Return, per (method, level, run length), the runs converged and their median metrics."""
+    lengths = stopping_points({r['run']: curves[r['run']] for r in rows if r['run'] in curves})
+    lines = ['| method | p | stopped at iteration | runs | converged | diversity | '
+             'no-move % |', '|' + ' --- |' * 7]
+    for method in figures.methods_in(rows):
+        for level in sorted({r['level'] for r in rows if r['method'] == method}):
+            chosen = [r for r in _select(rows, method, level) if r['run'] in curves]
+            for length in lengths if chosen else ():
+                stood = [stopped_at(curves[r['run']], length) for r in chosen]
+                told = [{'converged': verdict['converged']} for verdict, _, _ in stood]
+                lines.append(' | '.join([
+                    f'| {figures.LABELS[method]}', f'{level:g}', str(length), str(len(chosen)),
+                    converged_cell(told), _cell([d for _, d, _ in stood]),
+                    _cell([n for _, _, n in stood], 100.0, 1)]) + ' |')
+    return '\n'.join(lines) if lengths else ''
+
+
 def estimate_table(rows, jobs, iterations=None, overhead_s=0.0):
     """
     Return the cost of the full sweep (the paper's methods, 5 levels x 5 reps).
@@ -196,9 +249,16 @@ def settings_table(used, defaults):
 
 
 def markdown(rows, figure_links, command=None, session_wall_s=None, jobs=1, iterations=None,
-             overhead_s=0.0, settings=None, code=(), name=None):
-    """Return the full generated report of one scenario's sweep (``name``: its folder)."""
+             overhead_s=0.0, settings=None, code=(), name=None, curves=None):
+    """
+    Return the full generated report of one scenario's sweep (``name``: its folder).
+
+    ``curves`` (run name -> measured curves) adds how the runs stood had they stopped
+    earlier, for sweeps whose runs record when they settled (older blocks stay as they
+    were made).
+    """
     scenario = rows[0]['scenario']
+    settled = any(r.get('settled_at') is not None for r in rows)
     parts = [f'### {figures.TITLES[scenario]}: measured' + (f', sweep `{name}`' if name else '')]
     if command:
         parts.append(f'Command: `{command}`')
@@ -217,12 +277,16 @@ def markdown(rows, figure_links, command=None, session_wall_s=None, jobs=1, iter
               'diversity and collection size within 3% of the final value over the last '
               'fifth of the run' + ('; settled at: the first iteration from which both '
                                     'stay within 3% of their final value'
-                                    if any(r.get('settled_at') is not None for r in rows)
-                                    else '') + '):', cells_table(rows),
+                                    if settled else '') + '):', cells_table(rows),
               'Trend over p per method (mean of the per-repetition least-squares slopes, '
               'Student t 95% interval over repetitions; flat = the interval contains 0):',
-              trend.trends_table(rows),
-              'The trends Sec. 4.4 states, judged by those intervals:',
+              trend.trends_table(rows)]
+    stopping = stopping_table(rows, curves) if curves and settled else ''
+    if stopping:
+        parts += ['Had the runs stopped earlier (converged by the same 3% rule over the '
+                  'last fifth of the shorter run; diversity and no-move as measured at that '
+                  'iteration, median [q1, q3]):', stopping]
+    parts += ['The trends Sec. 4.4 states, judged by those intervals:',
               trend.claims_table(rows),
               f'Cost of the full sweep at the measured speed (median run wall time per '
               f'iteration, plus {overhead_s:.1f} s measured process start / finish per run):',

@@ -311,7 +311,8 @@ def write_report(out, results_page=None, figures_to=None, block=None, export=Non
                                   if s.get('code') and s.get('runs_started')))
     links = [(p.stem, f'figures/{p.name}') for p in paths]
     text = report.markdown(rows, links, command, wall, jobs, overhead_s=overhead,
-                           settings=settings, code=versions, name=name)
+                           settings=settings, code=versions, name=name,
+                           curves=curves)
     (out / 'report.md').write_text(text)
     print(f'raed experiment: {len(rows)} runs -> {out / "summary.csv"}, {out / "report.md"}, '
           f'{len(paths)} figures in {out / "figures"}', file=sys.stderr)
@@ -325,7 +326,8 @@ def write_report(out, results_page=None, figures_to=None, block=None, export=Non
             base = os.path.relpath(folder, page.parent)
             links = [(p.stem, f'{base}/{p.name}') for p in paths]
             text = report.markdown(rows, links, command, wall, jobs, overhead_s=overhead,
-                                   settings=settings, code=versions, name=name)
+                                   settings=settings, code=versions, name=name,
+                                   curves=curves)
         old = page.read_text() if page.is_file() else ''
         page.write_text(report.splice(old, block or rows[0]['scenario'], text))
         print(f'raed experiment: report spliced into {page}', file=sys.stderr)
