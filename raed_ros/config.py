@@ -18,11 +18,27 @@ and values of the wrong type with a message naming the key.
 
 import dataclasses
 import pathlib
+import re
 import typing
 
 import yaml
 
 WILDCARD_NODE = '/**'
+# PyYAML reads YAML 1.1, where a float needs a dot in its mantissa: ``2e-4`` is a
+# string there but a number in YAML 1.2 and in ROS 2's parameter parser, so a float
+# field accepts it (``--set aurora.l_alpha=2e-4`` and config files alike).
+_EXPONENT_FLOAT = re.compile(r'[-+]?(\d+\.?\d*|\.\d+)[eE][-+]?\d+')
+
+
+def parse_overrides(pairs):
+    """Turn ``--set`` pairs ``['aurora.iterations=20', ...]`` into a dict of YAML scalars."""
+    overrides = {}
+    for pair in pairs or ():
+        key, sep, value = pair.partition('=')
+        if not sep or not key.strip():
+            raise ValueError(f'--set {pair!r}: expected KEY=VALUE')
+        overrides[key.strip()] = yaml.safe_load(value)
+    return overrides
 
 
 def flatten(tree, prefix=''):
@@ -88,6 +104,8 @@ def _coerce(name, value, annotation):
             return None
         return _coerce(name, value, options[0])
     if annotation is float and isinstance(value, (int, float)) and not isinstance(value, bool):
+        return float(value)
+    if annotation is float and isinstance(value, str) and _EXPONENT_FLOAT.fullmatch(value):
         return float(value)
     if annotation is int and isinstance(value, int) and not isinstance(value, bool):
         return value

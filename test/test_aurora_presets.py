@@ -58,3 +58,18 @@ def test_presets_use_their_scenarios_servo_gain(name, gain):
     config = run_config.load(CONFIG / f'{name}.yaml')
     assert config.cell.servo_gain == gain
     assert (gain == AIR_HOCKEY_SERVO_GAIN) == (config.scenario == 'air_hockey')
+
+
+def test_overrides_read_exponent_floats_as_ros_does(tmp_path):
+    # PyYAML (YAML 1.1) reads 2e-4 as a string; ROS 2 parameter files read a number.
+    from raed_ros import config as config_io
+    overrides = config_io.parse_overrides(['aurora.l_alpha=2e-4', 'aurora.iterations=20'])
+    assert overrides == {'aurora.l_alpha': '2e-4', 'aurora.iterations': 20}
+    preset = pathlib.Path(__file__).resolve().parents[1] / 'config' / 'cpu_air_hockey.yaml'
+    loaded = run_config.load(preset, overrides)
+    assert loaded.aurora.l_alpha == 2e-4 and loaded.aurora.iterations == 20
+    # A float field still refuses what is no number, naming the key.
+    with pytest.raises(ValueError, match='l_alpha: expected float'):
+        run_config.load(preset, {'aurora.l_alpha': '2e-4x'})
+    with pytest.raises(ValueError, match='expected KEY=VALUE'):
+        config_io.parse_overrides(['aurora.l_alpha'])

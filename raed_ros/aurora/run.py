@@ -14,7 +14,7 @@ import json
 import pathlib
 import sys
 
-import yaml
+from raed_ros import config as config_io
 
 FLAGS = {'scenario': 'scenario', 'method': 'method', 'stochasticity': 'stochasticity',
          'seed': 'seed', 'iterations': 'aurora.iterations'}
@@ -44,11 +44,7 @@ def overrides_from(args):
     """Return the parameter overrides given on the command line."""
     overrides = {key: getattr(args, flag) for flag, key in FLAGS.items()
                  if getattr(args, flag) is not None}
-    for item in args.set:
-        key, sep, value = item.partition('=')
-        if not sep:
-            raise ValueError(f'--set {item!r}: expected KEY=VALUE')
-        overrides[key.strip()] = yaml.safe_load(value)
+    overrides.update(config_io.parse_overrides(args.set))
     return overrides
 
 

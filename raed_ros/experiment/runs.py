@@ -14,7 +14,6 @@ import sys
 
 from raed_ros import config as config_io
 from raed_ros import run_config as run_config_io
-import yaml
 
 PRESETS = ('cpu', 'paper')
 _REPO_CONFIG = pathlib.Path(__file__).resolve().parents[2] / 'config'
@@ -33,14 +32,8 @@ def preset_path(scenario, preset):
 
 
 def parse_overrides(pairs):
-    """Turn ``['aurora.iterations=20', ...]`` into a dict, values parsed as YAML scalars."""
-    overrides = {}
-    for pair in pairs or ():
-        key, sep, value = pair.partition('=')
-        if not sep or not key.strip():
-            raise ValueError(f'--set: expected key=value, got {pair!r}')
-        overrides[key.strip()] = yaml.safe_load(value)
-    return overrides
+    """Turn ``["a.b=3", ...]`` into a dict (:func:`raed_ros.config.parse_overrides`)."""
+    return config_io.parse_overrides(pairs)
 
 
 def job_config(job, preset_file, overrides):

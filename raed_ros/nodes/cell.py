@@ -13,10 +13,10 @@ as launch's ``respawn``) and aurora_node re-sends what it held.
 
 import pathlib
 
+from raed_ros import config as config_io
 from raed_ros import lifeline
 from raed_ros import run_config
 from raed_ros.nodes import launcher, topics
-import yaml
 
 RECORDER_NODE = 'recorder_node'
 SIMULATOR_NODE = 'simulator_node'
@@ -64,14 +64,8 @@ def add_arguments(parser):
 
 
 def parse_overrides(pairs):
-    """Turn ``['a.b=3', ...]`` into ``{'a.b': 3}`` (values read as YAML, like ``-p``)."""
-    overrides = {}
-    for pair in pairs:
-        name, sep, text = pair.partition('=')
-        if not sep or not name:
-            raise ValueError(f'--set {pair!r}: expected NAME=VALUE')
-        overrides[name] = yaml.safe_load(text)
-    return overrides
+    """Turn ``['a.b=3', ...]`` into ``{'a.b': 3}`` (:func:`raed_ros.config.parse_overrides`)."""
+    return config_io.parse_overrides(pairs)
 
 
 def graph_commands(config_path, out_dir, resume=False, overrides=None, namespace='',
