@@ -91,7 +91,7 @@ def _parse(argv):
     (['--stochasticity', '0,2'], 'outside'),
     (['--jobs', '0'], 'jobs'),
     (['--set', 'seed=3'], 'set by the sweep'),
-    (['--set', 'aurora.iterations'], 'key=value'),
+    (['--set', 'aurora.iterations'], 'KEY=VALUE'),
 ])
 def test_cli_rejects_bad_input_with_a_clear_error(tmp_path, capsys, argv, message):
     args = _parse(['--scenario', 'air_hockey', '--out', str(tmp_path / 'sweep')] + argv)
