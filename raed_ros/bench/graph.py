@@ -46,6 +46,7 @@ import time
 
 import numpy as np
 
+from raed_ros import config as config_io
 from raed_ros import run_config
 from raed_ros.aurora.recorder import config_document
 from raed_ros.nodes import cell, launcher
@@ -236,7 +237,7 @@ def compare_simulators(args, resolved, counts):
 def main(args):
     """Run both, print the JSON lines; return 0 (1 when a run fails)."""
     overrides = dict(DEFAULTS) if not args.config else {}
-    overrides.update(cell.parse_overrides(args.set))
+    overrides.update(config_io.parse_overrides(args.set))
     resolved = run_config.load(args.config, overrides)
     with BusyLoad(getattr(args, 'load', 0)):
         if getattr(args, 'simulators', None):

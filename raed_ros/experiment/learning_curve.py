@@ -125,7 +125,7 @@ def _run_label(run_dir):
 
 def main(argv=None):
     """Print the learning curve of one run's method on its collection, as markdown."""
-    from raed_ros.experiment import runs
+    from raed_ros import config as config_io
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('run_dir', nargs='?',
                         help='a finished run directory (summary.json, collection.npz)')
@@ -158,7 +158,7 @@ def main(argv=None):
     if epochs[0] < 1:
         parser.error('--epochs: every entry must be >= 1')
     try:
-        settings = runs.parse_overrides(args.set)
+        settings = config_io.parse_overrides(args.set)
         rows = learning_curve(args.run_dir, epochs, args.lr, settings=settings,
                               train_samples=args.samples, held_out=args.held_out)
         print(HEADER, flush=True)

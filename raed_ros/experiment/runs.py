@@ -31,11 +31,6 @@ def preset_path(scenario, preset):
     raise ValueError(f'--preset: no {name} in {_REPO_CONFIG} or {_SHARE_CONFIG}')
 
 
-def parse_overrides(pairs):
-    """Turn ``["a.b=3", ...]`` into a dict (:func:`raed_ros.config.parse_overrides`)."""
-    return config_io.parse_overrides(pairs)
-
-
 def job_config(job, preset_file, overrides):
     """Return the job's RunConfig; the job's own fields win over any override."""
     flat = dict(overrides)

@@ -20,6 +20,7 @@ import subprocess
 import sys
 import time
 
+from raed_ros import config as config_io
 from raed_ros import paper
 from raed_ros import run_config as run_config_io
 from raed_ros.experiment import data, diagnostics, figures, plan, report, runs, scheduler, summary
@@ -99,7 +100,7 @@ def main(args):
 
 
 def _overrides(args):
-    overrides = runs.parse_overrides(args.set)
+    overrides = config_io.parse_overrides(args.set)
     if args.iterations is not None:
         if args.iterations < 1:
             raise ValueError(f'--iterations: must be at least 1, got {args.iterations}')

@@ -63,11 +63,6 @@ def add_arguments(parser):
                              '(large: every frame)')
 
 
-def parse_overrides(pairs):
-    """Turn ``['a.b=3', ...]`` into ``{'a.b': 3}`` (:func:`raed_ros.config.parse_overrides`)."""
-    return config_io.parse_overrides(pairs)
-
-
 def graph_commands(config_path, out_dir, resume=False, overrides=None, namespace='',
                    executables=None, distraction_node=True, node_parameters=None,
                    record=None, simulators=1):
@@ -179,7 +174,7 @@ def main(args):
     if parent is not None:
         lifeline.die_with_parent(parent)
     try:
-        overrides = parse_overrides(args.set)
+        overrides = config_io.parse_overrides(args.set)
         resolved = run_config.load(args.config, overrides)
     except ValueError as error:
         print(f'raed cell: {error}')
