@@ -98,8 +98,8 @@ def table_row(row):
 
 def read_rows(path):
     """Return the rows recorded in a JSON-lines file (``--record``)."""
-    lines = pathlib.Path(path).read_text().splitlines()
-    return [json.loads(line) for line in lines if line.strip()]
+    from raed_ros.experiment import report
+    return report.read_json_lines(path)
 
 
 def table(rows):
@@ -110,9 +110,7 @@ def table(rows):
 def splice_report(rows_path, page, block=BLOCK):
     """Rebuild ``page``'s learning-curve block from the rows recorded at ``rows_path``."""
     from raed_ros.experiment import report
-    page = pathlib.Path(page)
-    old = page.read_text() if page.is_file() else ''
-    page.write_text(report.splice(old, block, table(read_rows(rows_path))))
+    report.splice_file(page, block, table(read_rows(rows_path)))
 
 
 def _run_label(run_dir):
