@@ -57,6 +57,9 @@ def test_bad_arguments_are_refused_with_the_reason(capsys):
         no_move_training.main(['--epochs', '0,3'])
     assert exit_info.value.code == 2
     assert '--epochs: every entry must be >= 1' in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        no_move_training.main(['--controllers', '5'])
+    assert '--controllers must be >= 10' in capsys.readouterr().err
 
 
 def test_the_committed_rows_give_the_committed_table():

@@ -52,6 +52,7 @@ FILL_STEPS = 40
 # whether the network learned the controllers' consequences or fitted its
 # training images (at p > 0, the distractions in them).
 HELD_OUT = 0.2
+MIN_CONTROLLERS = 10
 
 
 def size_matched_fill(bds, order, size):
@@ -222,8 +223,9 @@ def main(argv=None):
         epochs = sorted({int(e) for e in args.epochs.split(',')})
         if epochs[0] < 1:
             raise ValueError('--epochs: every entry must be >= 1')
-        if args.controllers < 2 or not 1 <= args.fill:
-            raise ValueError('--controllers must be >= 2 and --fill >= 1')
+        if args.controllers < MIN_CONTROLLERS or args.fill < 1:
+            raise ValueError(f'--controllers must be >= {MIN_CONTROLLERS} (a held-out fifth '
+                             'of at least two) and --fill >= 1')
         overrides = config_io.parse_overrides(args.set)
         overrides.update(scenario=args.scenario, method=args.method,
                          stochasticity=args.stochasticity, seed=args.seed)
