@@ -4,7 +4,7 @@ import json
 
 import numpy as np
 
-from raed_ros.experiment import learning_curve, report
+from raed_ros.experiment import learning_curve, recorded, report
 
 
 def test_recorded_rows_rebuild_the_block(tmp_path, capsys):
@@ -21,7 +21,7 @@ def test_recorded_rows_rebuild_the_block(tmp_path, capsys):
                                 '--held-out', '20', '--record', str(rows_path),
                                 '--set', 'batch_size=32']) == 0
     printed = capsys.readouterr().out.splitlines()
-    rows = learning_curve.read_rows(rows_path)
+    rows = recorded.read_rows(rows_path)
     assert [r['epochs'] for r in rows] == [1, 2]
     assert rows[0]['run'] == 'sweep: ae_p0.000_rep0' and rows[0]['batch_size'] == 32
     assert printed[2:] == [learning_curve.table_row(r) for r in rows]
@@ -39,7 +39,7 @@ def test_the_committed_rows_give_the_committed_table():
     # docs/RESULTS.md's learning-curve block is exactly the table of the committed rows.
     import pathlib
     root = pathlib.Path(__file__).resolve().parents[1]
-    rows = learning_curve.read_rows(root / 'docs' / 'data' / 'learning_curve' / 'rows.jsonl')
+    rows = recorded.read_rows(root / 'docs' / 'data' / 'learning_curve' / 'rows.jsonl')
     page = (root / 'docs' / 'RESULTS.md').read_text()
     assert len(rows) == 48
     assert ('<!-- begin generated: learning_curve -->\n' + learning_curve.table(rows)

@@ -5,7 +5,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from raed_ros.experiment import no_move_training, report
+from raed_ros.experiment import no_move_training, recorded, report
 
 
 def test_the_fill_takes_the_largest_l_that_keeps_the_size():
@@ -31,7 +31,7 @@ def test_recorded_rows_rebuild_the_block(tmp_path, capsys):
     assert no_move_training.main(['--controllers', '30', '--fill', '5', '--epochs', '2,1',
                                   '--seed', '3', '--record', str(rows_path)]) == 0
     printed = capsys.readouterr().out.splitlines()
-    rows = no_move_training.read_rows(rows_path)
+    rows = recorded.read_rows(rows_path)
     assert [r['epochs'] for r in rows] == [1, 2]
     assert printed[2:] == [no_move_training.table_row(r) for r in rows]
     first = rows[0]
@@ -64,7 +64,7 @@ def test_bad_arguments_are_refused_with_the_reason(capsys):
 
 def test_the_committed_rows_give_the_committed_table():
     root = pathlib.Path(__file__).resolve().parents[1]
-    rows = no_move_training.read_rows(root / 'docs' / 'data' / 'no_move_training' / 'rows.jsonl')
+    rows = recorded.read_rows(root / 'docs' / 'data' / 'no_move_training' / 'rows.jsonl')
     page = (root / 'docs' / 'RESULTS.md').read_text()
     assert {r['method'] for r in rows} == {'ae', 'raed'}
     assert ('<!-- begin generated: no_move_training -->\n' + no_move_training.table(rows)

@@ -96,21 +96,9 @@ def table_row(row):
             f'{row["train_s"]:.0f} | {row["relative_prediction_error"]:.3f} |')
 
 
-def read_rows(path):
-    """Return the rows recorded in a JSON-lines file (``--record``)."""
-    from raed_ros.experiment import report
-    return report.read_json_lines(path)
-
-
 def table(rows):
     """Return the markdown table of recorded rows, in recording order."""
     return '\n'.join([HEADER] + [table_row(row) for row in rows])
-
-
-def splice_report(rows_path, page, block=BLOCK):
-    """Rebuild ``page``'s learning-curve block from the rows recorded at ``rows_path``."""
-    from raed_ros.experiment import report
-    report.splice_file(page, block, table(read_rows(rows_path)))
 
 
 def _run_label(run_dir):
@@ -124,16 +112,11 @@ def _run_label(run_dir):
 def main(argv=None):
     """Print the learning curve of one run's method on its collection, as markdown."""
     from raed_ros import config as config_io
+    from raed_ros.experiment import recorded
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('run_dir', nargs='?',
                         help='a finished run directory (summary.json, collection.npz)')
-    parser.add_argument('--record', metavar='FILE',
-                        help='also append every row as a JSON line to FILE')
-    parser.add_argument('--report', metavar='FILE',
-                        help='only rebuild the table of the rows recorded in FILE')
-    parser.add_argument('--results', metavar='PAGE',
-                        help="with --report: splice the table into PAGE's "
-                        f'"{BLOCK}" block (default: print it)')
+    recorded.add_arguments(parser, BLOCK)
     parser.add_argument('--epochs', default='2,8,32',
                         help='cumulative epochs (default: %(default)s)')
     parser.add_argument('--lr', type=float, help='learning rate (default: Table 4, 1e-4)')
@@ -144,28 +127,18 @@ def main(argv=None):
     parser.add_argument('--held-out', type=int, default=600,
                         help='members measured with --samples (default: %(default)s)')
     args = parser.parse_args(argv)
-    if args.report:
-        if args.results:
-            splice_report(args.report, args.results)
-        else:
-            print(table(read_rows(args.report)))
+    if recorded.rebuild(args, BLOCK, table):
         return 0
     if not args.run_dir:
         parser.error('give a run directory (or --report FILE)')
-    epochs = sorted({int(e) for e in args.epochs.split(',')})
-    if epochs[0] < 1:
-        parser.error('--epochs: every entry must be >= 1')
     try:
+        epochs = recorded.parse_epochs(args.epochs)
         settings = config_io.parse_overrides(args.set)
         rows = learning_curve(args.run_dir, epochs, args.lr, settings=settings,
                               train_samples=args.samples, held_out=args.held_out)
         print(HEADER, flush=True)
         for row in rows:
-            row = dict(row, run=_run_label(args.run_dir))
-            print(table_row(row), flush=True)
-            if args.record:
-                with open(args.record, 'a') as stream:
-                    stream.write(json.dumps(row) + '\n')
+            recorded.emit(args, dict(row, run=_run_label(args.run_dir)), table_row)
     except ValueError as error:
         parser.error(str(error))
     return 0

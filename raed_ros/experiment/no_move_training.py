@@ -34,7 +34,6 @@ about that share if its candidates were these controllers.
 
 import argparse
 import dataclasses
-import json
 import sys
 import time
 
@@ -124,10 +123,11 @@ def study(config, epochs, controllers=2000, fill=250, threads=1):
                                          config=training, seed=config.seed)
     mean_image = observations[train_idx].mean(0)
 
-    def relative_error(predictions, indices):
-        error = ((predictions[indices] - observations[indices]) ** 2).sum((1, 2)).mean()
-        baseline = ((observations[indices] - mean_image) ** 2).sum((1, 2)).mean()
-        return float(error / baseline)
+    def squared_error(predicted, indices):
+        return ((predicted - observations[indices]) ** 2).sum((1, 2)).mean()
+    # Each set's error when predicting the training images' mean: 1 on the table's scale.
+    baseline = {'train': squared_error(mean_image, train_idx),
+                'test': squared_error(mean_image, test_idx)}
     done, seconds = 0, 0.0
     for target in epochs:
         representation.config = dataclasses.replace(training, max_epochs=target - done)
@@ -144,8 +144,10 @@ def study(config, epochs, controllers=2000, fill=250, threads=1):
                'share_no_move': float(1 - moved.mean()),
                'epochs': done, 'batch_size': training.batch_size,
                'learning_rate': training.learning_rate, 'train_s': round(seconds, 1),
-               'relative_prediction_error': relative_error(predictions, train_idx),
-               'held_out_relative_error': relative_error(predictions, test_idx),
+               'relative_prediction_error': float(
+                   squared_error(predictions[train_idx], train_idx) / baseline['train']),
+               'held_out_relative_error': float(
+                   squared_error(predictions[test_idx], test_idx) / baseline['test']),
                'bd_spread_no_move': _spread(bds[~moved]), 'bd_spread_moving': _spread(bds[moved]),
                'fill': fill, 'fill_size': int(len(kept)), 'fill_l': threshold,
                'fill_no_move': float(1 - moved[kept].mean()),
@@ -170,28 +172,16 @@ def table_row(row):
             f'{precision["dtype"]}, {precision["cpu_model"]} |')
 
 
-def read_rows(path):
-    """Return the rows recorded in a JSON-lines file (``--record``)."""
-    from raed_ros.experiment import report
-    return report.read_json_lines(path)
-
-
 def table(rows):
     """Return the markdown table of recorded rows, in recording order."""
     return '\n'.join([HEADER] + [table_row(row) for row in rows])
-
-
-def splice_report(rows_path, page, block=BLOCK):
-    """Rebuild ``page``'s study's block from the rows recorded at ``rows_path``."""
-    from raed_ros.experiment import report
-    report.splice_file(page, block, table(read_rows(rows_path)))
 
 
 def main(argv=None):
     """Print the study's rows as a markdown table (and record them)."""
     from raed_ros import config as config_io
     from raed_ros import run_config
-    from raed_ros.experiment import runs
+    from raed_ros.experiment import recorded, runs
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[1])
     parser.add_argument('--scenario', default='air_hockey')
     parser.add_argument('--method', default='raed')
@@ -206,23 +196,12 @@ def main(argv=None):
     parser.add_argument('--fill', type=int, default=250,
                         help='members of the size-matched fill (default: %(default)s)')
     parser.add_argument('--threads', type=int, default=1)
-    parser.add_argument('--record', metavar='FILE',
-                        help='also append every row as a JSON line to FILE')
-    parser.add_argument('--report', metavar='FILE',
-                        help='only rebuild the table of the rows recorded in FILE')
-    parser.add_argument('--results', metavar='PAGE',
-                        help=f"with --report: splice the table into PAGE's \"{BLOCK}\" block")
+    recorded.add_arguments(parser, BLOCK)
     args = parser.parse_args(argv)
-    if args.report:
-        if args.results:
-            splice_report(args.report, args.results)
-        else:
-            print(table(read_rows(args.report)))
+    if recorded.rebuild(args, BLOCK, table):
         return 0
     try:
-        epochs = sorted({int(e) for e in args.epochs.split(',')})
-        if epochs[0] < 1:
-            raise ValueError('--epochs: every entry must be >= 1')
+        epochs = recorded.parse_epochs(args.epochs)
         if args.controllers < MIN_CONTROLLERS or args.fill < 1:
             raise ValueError(f'--controllers must be >= {MIN_CONTROLLERS} (a held-out fifth '
                              'of at least two) and --fill >= 1')
@@ -232,10 +211,7 @@ def main(argv=None):
         config = run_config.load(runs.preset_path(args.scenario, args.preset), overrides)
         print(HEADER, flush=True)
         for row in study(config, epochs, args.controllers, args.fill, args.threads):
-            print(table_row(row), flush=True)
-            if args.record:
-                with open(args.record, 'a') as stream:
-                    stream.write(json.dumps(row) + '\n')
+            recorded.emit(args, row, table_row)
     except ValueError as error:
         parser.error(str(error))
     return 0
