@@ -52,6 +52,20 @@ def test_recorded_rows_rebuild_the_block(tmp_path, capsys):
     assert report.splice(text, 'no_move_training', no_move_training.table(rows)) == text
 
 
+def test_a_penalty_weight_other_than_the_papers_is_recorded_and_named(tmp_path, capsys):
+    rows_path = tmp_path / 'rows.jsonl'
+    assert no_move_training.main(['--method', 'raed-lin', '--controllers', '10', '--fill', '3',
+                                  '--epochs', '1', '--set', 'training.penalty_weight=1600',
+                                  '--record', str(rows_path)]) == 0
+    capsys.readouterr()
+    row, = recorded.read_rows(rows_path)
+    assert row['penalty_weight'] == 1600
+    assert no_move_training.table_row(row).startswith('| raed-lin (P x 1600) | 0 | 0 |')
+    # The paper's weight, and a method without P, keep their plain names.
+    assert no_move_training.table_row(dict(row, penalty_weight=1.0)).startswith('| raed-lin |')
+    assert no_move_training.table_row(dict(row, method='raed')).startswith('| raed |')
+
+
 def test_bad_arguments_are_refused_with_the_reason(capsys):
     with pytest.raises(SystemExit) as exit_info:
         no_move_training.main(['--epochs', '0,3'])
@@ -66,6 +80,6 @@ def test_the_committed_rows_give_the_committed_table():
     root = pathlib.Path(__file__).resolve().parents[1]
     rows = recorded.read_rows(root / 'docs' / 'data' / 'no_move_training' / 'rows.jsonl')
     page = (root / 'docs' / 'RESULTS.md').read_text()
-    assert {r['method'] for r in rows} == {'ae', 'raed'}
+    assert {r['method'] for r in rows} == {'ae', 'raed', 'raed-lin'}
     assert ('<!-- begin generated: no_move_training -->\n' + no_move_training.table(rows)
             + '\n<!-- end generated: no_move_training -->') in page

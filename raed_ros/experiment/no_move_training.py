@@ -52,6 +52,8 @@ FILL_STEPS = 40
 # training images (at p > 0, the distractions in them).
 HELD_OUT = 0.2
 MIN_CONTROLLERS = 10
+# Methods whose loss has the penalty P that ``training.penalty_weight`` scales.
+PENALISED = ('raed-kl', 'raed-lin')
 
 
 def size_matched_fill(bds, order, size):
@@ -143,7 +145,8 @@ def study(config, epochs, controllers=2000, fill=250, threads=1):
                'controllers': controllers, 'trained_on': len(train_idx),
                'share_no_move': float(1 - moved.mean()),
                'epochs': done, 'batch_size': training.batch_size,
-               'learning_rate': training.learning_rate, 'train_s': round(seconds, 1),
+               'learning_rate': training.learning_rate,
+               'penalty_weight': training.penalty_weight, 'train_s': round(seconds, 1),
                'relative_prediction_error': float(
                    squared_error(predictions[train_idx], train_idx) / baseline['train']),
                'held_out_relative_error': float(
@@ -160,10 +163,18 @@ def _ratio(row):
     return f'{row["bd_spread_no_move"] / row["bd_spread_moving"]:.2f}'
 
 
+def _method(row):
+    """Name the method, with the weight of its penalty P (Sec. 3) where it is not the paper's 1."""
+    weight = row.get('penalty_weight', 1.0)   # rows recorded before the field: the default
+    if row['method'] in PENALISED and weight != 1.0:
+        return f'{row["method"]} (P x {weight:g})'
+    return row['method']
+
+
 def table_row(row):
     """Return one markdown row of the study's table from a recorded row."""
     precision = row['precision']
-    return (f'| {row["method"]} | {row["stochasticity"]:g} | {row["seed"]} | '
+    return (f'| {_method(row)} | {row["stochasticity"]:g} | {row["seed"]} | '
             f'{row["controllers"]} | '
             f'{row["share_no_move"]:.1%} | {row["epochs"]} | {row["train_s"]:.0f} | '
             f'{row["relative_prediction_error"]:.3f} | {row["held_out_relative_error"]:.3f} | '
