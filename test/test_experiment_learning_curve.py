@@ -25,14 +25,20 @@ def test_recorded_rows_rebuild_the_block(tmp_path, capsys):
     assert [r['epochs'] for r in rows] == [1, 2]
     assert rows[0]['run'] == 'sweep: ae_p0.000_rep0' and rows[0]['batch_size'] == 32
     assert printed[2:] == [learning_curve.table_row(r) for r in rows]
+    assert_report_rebuilds_block(learning_curve, 'learning_curve', rows_path, tmp_path)
+
+
+def assert_report_rebuilds_block(tool, block, rows_path, tmp_path):
+    """``tool.main(['--report', ROWS, '--results', PAGE])`` replaces a stale ``block``."""
+    rows = recorded.read_rows(rows_path)
     page = tmp_path / 'RESULTS.md'
-    page.write_text('intro\n\n<!-- begin generated: learning_curve -->\nSTALE TABLE\n'
-                    '<!-- end generated: learning_curve -->\n\nafter\n')
-    assert learning_curve.main(['--report', str(rows_path), '--results', str(page)]) == 0
+    page.write_text(f'intro\n\n<!-- begin generated: {block} -->\nSTALE TABLE\n'
+                    f'<!-- end generated: {block} -->\n\nafter\n')
+    assert tool.main(['--report', str(rows_path), '--results', str(page)]) == 0
     text = page.read_text()
     assert 'STALE TABLE' not in text and text.endswith('after\n')
-    assert learning_curve.table(rows) in text
-    assert report.splice(text, 'learning_curve', learning_curve.table(rows)) == text
+    assert tool.table(rows) in text
+    assert report.splice(text, block, tool.table(rows)) == text
 
 
 def test_the_committed_rows_give_the_committed_table():

@@ -5,7 +5,8 @@ import pathlib
 import numpy as np
 import pytest
 
-from raed_ros.experiment import no_move_training, recorded, report
+from raed_ros.experiment import no_move_training, recorded
+from test_experiment_learning_curve import assert_report_rebuilds_block
 
 
 def test_the_fill_takes_the_largest_l_that_keeps_the_size():
@@ -43,13 +44,7 @@ def test_recorded_rows_rebuild_the_block(tmp_path, capsys):
     for row in rows:
         assert row['fill_size'] >= 5 and 0.0 <= row['fill_no_move'] <= 1.0
         assert row['precision']['device'] == 'cpu' and row['precision']['cpu_model']
-    page = tmp_path / 'RESULTS.md'
-    page.write_text('intro\n\n<!-- begin generated: no_move_training -->\nSTALE\n'
-                    '<!-- end generated: no_move_training -->\n\nafter\n')
-    assert no_move_training.main(['--report', str(rows_path), '--results', str(page)]) == 0
-    text = page.read_text()
-    assert 'STALE' not in text and text.endswith('after\n')
-    assert report.splice(text, 'no_move_training', no_move_training.table(rows)) == text
+    assert_report_rebuilds_block(no_move_training, 'no_move_training', rows_path, tmp_path)
 
 
 def test_a_penalty_weight_other_than_the_papers_is_recorded_and_named(tmp_path, capsys):

@@ -39,6 +39,8 @@ import time
 
 import numpy as np
 
+from raed_ros.models.training_config import TrainingConfig
+
 BLOCK = 'no_move_training'
 HEADER = ('| method | p | seed | controllers | no-move share | epochs | training s '
           '| prediction error / mean image, trained on | held out '
@@ -54,6 +56,7 @@ HELD_OUT = 0.2
 MIN_CONTROLLERS = 10
 # Methods whose loss has the penalty P that ``training.penalty_weight`` scales.
 PENALISED = ('raed-kl', 'raed-lin')
+PAPER_PENALTY_WEIGHT = TrainingConfig.penalty_weight   # L = C + P (Sec. 3)
 
 
 def size_matched_fill(bds, order, size):
@@ -165,8 +168,9 @@ def _ratio(row):
 
 def _method(row):
     """Name the method, with the weight of its penalty P (Sec. 3) where it is not the paper's 1."""
-    weight = row.get('penalty_weight', 1.0)   # rows recorded before the field: the default
-    if row['method'] in PENALISED and weight != 1.0:
+    # Rows recorded before the field had the default weight.
+    weight = row.get('penalty_weight', PAPER_PENALTY_WEIGHT)
+    if row['method'] in PENALISED and weight != PAPER_PENALTY_WEIGHT:
         return f'{row["method"]} (P x {weight:g})'
     return row['method']
 
