@@ -18,6 +18,9 @@ graph_record_s / graph_s - 1 and ``record_lost`` (episode messages and
 iteration states the run made that are not in the bag, counted against the
 run's own budget) to the summary.
 
+Every run line has ``steal_s``: the CPU seconds (all cores) the hypervisor
+gave other guests while the run went on (``/proc/stat``'s steal; null where
+the kernel does not count it), so a run that the host slowed shows it.
 Each graph line has ``peer_cpu_s``: the CPU seconds of every node but
 aurora_node (with its workers) from "graph ready" to aurora_node's exit, the
 episodes' cost in those processes (the metrics' clean re-evaluations
@@ -80,6 +83,23 @@ def add_arguments(parser):
                         "side's fastest (others' load on a shared machine only slows runs)")
 
 
+def machine_steal_s(stat_path='/proc/stat'):
+    """Return the steal seconds this machine has counted, over all its cores, or None."""
+    try:
+        with open(stat_path) as stream:
+            fields = stream.readline().split()
+        if fields[0] != 'cpu':
+            return None
+        return int(fields[8]) / os.sysconf('SC_CLK_TCK')
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _steal_since(start):
+    end = machine_steal_s()
+    return None if start is None or end is None else round(end - start, 3)
+
+
 def _sim_seconds(out_dir):
     with open(pathlib.Path(out_dir) / 'metrics.csv', newline='') as stream:
         return [float(row['sim_s']) for row in csv.DictReader(stream)]
@@ -97,13 +117,13 @@ def run_inprocess_timed(config_path, out_dir, timeout_s):
               'from raed_ros import run_config\n'
               'from raed_ros.aurora.runner import run_inprocess\n'
               'run_inprocess(run_config.load(sys.argv[1]), sys.argv[2], progress=False)\n')
-    tick = time.perf_counter()
+    tick, steal = time.perf_counter(), machine_steal_s()
     done = subprocess.run([sys.executable, '-c', script, str(config_path), str(out_dir)],
                           capture_output=True, text=True, timeout=timeout_s)
     seconds = time.perf_counter() - tick
     if done.returncode != 0:
         raise RuntimeError(f'in-process run failed ({done.returncode}):\n{done.stderr[-4000:]}')
-    return _run_line('inprocess', seconds, out_dir)
+    return dict(_run_line('inprocess', seconds, out_dir), steal_s=_steal_since(steal))
 
 
 def _run_line(name, seconds, out_dir):
@@ -157,16 +177,18 @@ def run_graph_timed(config_path, out_dir, timeout_s, record=None, simulators=Non
         if not at_ready and line.startswith('[aurora_node]') and launcher.READY_MARK in line:
             at_ready.update(graph.cpu_seconds())
     graph = launcher.ProcessGraph(commands, env=env, sink=sink)
-    tick = time.perf_counter()
+    tick, steal_at_start = time.perf_counter(), machine_steal_s()
     with graph:
         status = graph.wait(timeout_s)
         # The run ends when aurora_node exits; stopping the simulator and
         # distraction nodes afterwards (they serve until told to stop) is not part of it.
         seconds = time.perf_counter() - tick
+        steal = _steal_since(steal_at_start)
         at_exit = graph.cpu_seconds()
     if status != 0:
         raise RuntimeError(f'graph run failed with status {status}:\n' + '\n'.join(lines[-40:]))
     line = _run_line('graph_record' if record else 'graph', seconds, out_dir)
+    line['steal_s'] = steal
     # The peers' CPU seconds from "graph ready" to aurora_node's exit: the
     # episodes' cost in each node (and its workers), whatever else ran on the machine.
     line['peer_cpu_s'] = {name: round(at_exit[name] - at_ready.get(name, 0.0), 3)
