@@ -6,14 +6,18 @@ same tiny config (test_nodes_graph's), whatever the number of simulators and
 whichever of them dies.
 """
 
+import csv
 import os
 import signal
 import sys
 import time
 
 import pytest
+from raed_ros import run_config
+from raed_ros.aurora.recorder import config_document
 from raed_ros.nodes import cell, work_pool
-from test_nodes_graph import assert_same_collection, GRAPH_TIMEOUT_S, inprocess, tiny_config
+from test_nodes_graph import (assert_same_collection, GRAPH_TIMEOUT_S, inprocess, TINY,
+                              tiny_config)
 
 pytest_plugins = ['test_nodes_harness']   # the ros_world fixture
 __all__ = ['inprocess', 'tiny_config']     # fixtures, used by name
@@ -100,6 +104,11 @@ def test_simulators_share_each_batch_to_the_in_process_collection(
                    for line in ros_world.lines), f'{name} got no work'
     assert not ros_world.log_contains('duplicate result')
     assert not ros_world.log_contains('lost (silent')
+
+
+def training_seconds(run_dir):
+    with open(run_dir / 'metrics.csv', newline='') as stream:
+        return [float(row['train_s']) for row in csv.DictReader(stream) if int(row['trained'])]
 
 
 def started_pids(world):
@@ -247,3 +256,22 @@ def test_with_no_simulator_left_aurora_waits_and_a_joining_one_takes_the_work(
     assert aurora.returncode == 0, '\n'.join(ros_world.lines[-60:])
     assert_same_collection(out, inprocess)
     assert ros_world.log_contains('simulator /simulator_node#')
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_a_training_longer_than_the_loss_deadline_loses_no_simulator(ros_world, tmp_path):
+    # aurora_node takes no message while it trains: the simulators' requests
+    # queue up, and they, not the time since the last one it took, say who is alive.
+    floor_s = 2.0   # four of a simulator's 0.5 s heartbeats
+    long_training = dict(TINY, **{'training.max_epochs': 120, 'training.early_stopping': False})
+    config = tmp_path / 'long_training.yaml'
+    config.write_text(config_document(run_config.load(None, long_training)))
+    out = tmp_path / 'run'
+    parameters = dict(simulator_parameters(2), aurora_node={'lost_floor_s': floor_s})
+    graph = ros_world.launch(cell.graph_commands(config, out, simulators=2,
+                                                 node_parameters=parameters))
+    assert graph.wait(GRAPH_TIMEOUT_S) == 0, '\n'.join(ros_world.lines[-60:])
+    trainings = training_seconds(out)
+    assert trainings and max(trainings) > 1.5 * floor_s, trainings   # past the deadline
+    assert not ros_world.log_contains('lost (silent'), '\n'.join(ros_world.lines[-60:])
