@@ -361,10 +361,6 @@ class EpisodeClient:
             progress.update(len(self.completed))
             return self._settled()
         subscriptions = self.subscriptions + (self.work_requests,)
-        # This node took no message while it trained or searched: the requests
-        # that queued up meanwhile, not the time since it last looked, say
-        # which simulators are alive, so they count before the first loss check.
-        runtime.drain(subscriptions)
         while not runtime.spin_until(self.executor, step, self.stop, LONELY_LOG_S,
                                      subscriptions):
             if self.stop:

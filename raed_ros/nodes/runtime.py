@@ -353,7 +353,15 @@ def spin_slice(executor, subscriptions, timeout_s=SPIN_SLICE_S, settle_s=BURST_S
 
 
 def spin_until(executor, done, stop, timeout_s, subscriptions=()):
-    """Spin until ``done()`` is true, a stop is requested or ``timeout_s`` passes."""
+    """
+    Spin until ``done()`` is true, a stop is requested or ``timeout_s`` passes.
+
+    What queued on ``subscriptions`` while the caller took no message (a
+    training, the search's tell) is handled before the first ``done()``, so
+    that judges what has arrived: aurora_node's first loss check of a batch
+    would otherwise see every simulator silent since before the training.
+    """
+    drain(subscriptions)
     deadline = time.monotonic() + timeout_s
     while not done():
         if stop or time.monotonic() > deadline or not rclpy.ok():
