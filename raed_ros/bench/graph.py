@@ -83,16 +83,28 @@ def add_arguments(parser):
                         "side's fastest (others' load on a shared machine only slows runs)")
 
 
-def machine_steal_s(stat_path='/proc/stat'):
-    """Return the steal seconds this machine has counted, over all its cores, or None."""
+def machine_cpu_seconds(stat_path='/proc/stat'):
+    """
+    Return ``{'idle': ..., 'steal': ...}``, this machine's seconds over all its cores, or None.
+
+    ``idle`` counts idle and iowait; ``steal`` what the hypervisor gave other
+    guests. None where ``stat_path`` has no such counters (not Linux, an old kernel).
+    """
     try:
         with open(stat_path) as stream:
             fields = stream.readline().split()
         if fields[0] != 'cpu':
             return None
-        return int(fields[8]) / os.sysconf('SC_CLK_TCK')
+        tick = os.sysconf('SC_CLK_TCK')
+        return {'idle': (int(fields[4]) + int(fields[5])) / tick, 'steal': int(fields[8]) / tick}
     except (OSError, IndexError, ValueError):
         return None
+
+
+def machine_steal_s(stat_path='/proc/stat'):
+    """Return the steal seconds this machine has counted, over all its cores, or None."""
+    seconds = machine_cpu_seconds(stat_path)
+    return None if seconds is None else seconds['steal']
 
 
 def _steal_since(start):
@@ -123,10 +135,10 @@ def run_inprocess_timed(config_path, out_dir, timeout_s):
     seconds = time.perf_counter() - tick
     if done.returncode != 0:
         raise RuntimeError(f'in-process run failed ({done.returncode}):\n{done.stderr[-4000:]}')
-    return dict(_run_line('inprocess', seconds, out_dir), steal_s=_steal_since(steal))
+    return _run_line('inprocess', seconds, out_dir, _steal_since(steal))
 
 
-def _run_line(name, seconds, out_dir):
+def _run_line(name, seconds, out_dir, steal_s):
     summary = json.loads((pathlib.Path(out_dir) / 'summary.json').read_text())
     sim = _sim_seconds(out_dir)
     # sim_s: seconds from sending a batch to having all its results, summed;
@@ -134,7 +146,8 @@ def _run_line(name, seconds, out_dir):
     return {'run': name, 'seconds': seconds, 'sim_s': sum(sim),
             'sim_s_median': float(np.median(sim[1:] or sim)),
             'run_wall_s': summary['wall_s'], 'startup_s': seconds - summary['wall_s'],
-            'iterations': summary['iterations'], 'collection_size': summary['collection_size']}
+            'iterations': summary['iterations'], 'collection_size': summary['collection_size'],
+            'steal_s': steal_s}
 
 
 def record_lost(out_dir, run_config):
@@ -187,8 +200,7 @@ def run_graph_timed(config_path, out_dir, timeout_s, record=None, simulators=Non
         at_exit = graph.cpu_seconds()
     if status != 0:
         raise RuntimeError(f'graph run failed with status {status}:\n' + '\n'.join(lines[-40:]))
-    line = _run_line('graph_record' if record else 'graph', seconds, out_dir)
-    line['steal_s'] = steal
+    line = _run_line('graph_record' if record else 'graph', seconds, out_dir, steal)
     # The peers' CPU seconds from "graph ready" to aurora_node's exit: the
     # episodes' cost in each node (and its workers), whatever else ran on the machine.
     line['peer_cpu_s'] = {name: round(at_exit[name] - at_ready.get(name, 0.0), 3)

@@ -26,7 +26,9 @@ import subprocess
 import sys
 import time
 
-TICK = os.sysconf('SC_CLK_TCK')
+from raed_ros.bench.graph import machine_cpu_seconds
+from raed_ros.nodes.launcher import process_cpu_seconds
+
 SAMPLE_S = 0.02
 WINDOW_S = 0.1
 
@@ -45,16 +47,6 @@ def node_name(pid):
     return renamed.group(1) if renamed else module.group(1)
 
 
-def cpu_seconds(pid):
-    """Return the user + system CPU seconds of a process, or None once it is gone."""
-    try:
-        with open(f'/proc/{pid}/stat') as stream:
-            fields = stream.read().rpartition(')')[2].split()
-    except OSError:
-        return None
-    return (int(fields[11]) + int(fields[12])) / TICK
-
-
 def context_switches(pid):
     """Return (voluntary, involuntary) context switches of a process so far, or None."""
     try:
@@ -64,13 +56,6 @@ def context_switches(pid):
         return None
     return (int(fields['voluntary_ctxt_switches']),
             int(fields['nonvoluntary_ctxt_switches']))
-
-
-def idle_and_steal_seconds():
-    """Return the machine's idle + iowait and its steal seconds, summed over its cores."""
-    with open('/proc/stat') as stream:
-        fields = stream.readline().split()[1:]
-    return (int(fields[3]) + int(fields[4])) / TICK, int(fields[7]) / TICK
 
 
 def sample(command):
@@ -89,10 +74,9 @@ def sample(command):
                 if counts is not None:
                     switches[name] = counts
             scanned = now
-        idle, steal = idle_and_steal_seconds()
-        row = {'t': now, 'idle': idle, 'steal': steal}
+        row = dict(machine_cpu_seconds(), t=now)
         for pid, name in names.items():
-            seconds = None if name is None else cpu_seconds(pid)
+            seconds = None if name is None else process_cpu_seconds(pid)
             if seconds is not None:
                 row[name] = seconds
         samples.append(row)
