@@ -28,6 +28,8 @@ live_cell_node:
     camera_position: [2.5, -2.6, 7.0]   # table units, the table spans [0, 5] x [0, 5]
     camera_look_at: [2.5, 2.4, 0.0]
     camera_fov_deg: 60.0
+    camera_encoding: rgb8     # as a lab's camera: bgr8, mono8, yuv422, yuyv, bayer_rggb8, ...
+    camera_compressed: ''     # jpeg | png: also image/compressed (image_transport's format)
     joint_names: [joint_1, joint_2, joint_3, joint_4]
 
 episode_bridge_node:

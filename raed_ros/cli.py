@@ -17,8 +17,11 @@ COMMANDS = {
     'cell': ('raed_ros.nodes.cell', 'start the ROS 2 node graph and run AURORA through it'),
     'experiment': ('raed_ros.experiment.sweep', 'the stochasticity sweep with its figures'),
     'calibrate': ('raed_ros.bridge.calibrate', 'find the table corners for episode_bridge_node'),
+    'operator': ('raed_ros.nodes.operator_terminal',
+                 "a real cell's operator: its state, scene_ready, a saved camera frame"),
     'analyze': ('raed_ros.bag.analyze', 'rebuild a recorded run from its bag, offline (no ROS)'),
     'replay': ('raed_ros.nodes.replay', "republish a bag's messages on the live graph"),
+    'repair-bag': ('raed_ros.bag.repair', 'make a bag cut by SIGKILL readable again'),
     'discovery-server': ('raed_ros.nodes.discovery_server',
                          'a Fast DDS discovery server, for networks without multicast'),
 }

@@ -50,7 +50,7 @@ def run_recorded_graph(world, config, out, storage, victim=None):
     if victim is None:
         graph_run = world.launch(commands)
     else:
-        commands['aurora_node'] += ['-p', 'expected_command_subscribers:=4']
+        commands['aurora_node'] += ['-p', 'aurora_node:expected_command_subscribers:=4']
         recorder = launcher.module_command('recorder_node') + launcher.node_arguments(
             config, {'bag_path': str(victim)}) + ['-r', '__node:=victim_recorder']
         extra = world.launch({'victim_recorder': recorder}, main='victim_recorder')

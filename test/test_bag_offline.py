@@ -178,3 +178,53 @@ def test_bags_it_cannot_analyse_give_a_clear_error(tmp_path, capsys, make, messa
     assert cli.main(['analyze', str(path)]) == 2
     err = capsys.readouterr().err
     assert message in err and 'Traceback' not in err
+
+
+def cut_run(source, target, before_diagnostics, keep_rows):
+    """
+    Copy a recorded run as if it had stopped mid-iteration.
+
+    The bag keeps its messages up to half-way between the diagnostics of
+    iteration ``before_diagnostics - 1`` and those of ``before_diagnostics``
+    (the commands and some results of the unfinished iteration, none of its
+    diagnostics), metrics.csv its first ``keep_rows`` rows, as the run wrote them.
+    """
+    target.mkdir()
+    shutil.copy(source / 'config.yaml', target / 'config.yaml')
+    lines = (source / 'metrics.csv').read_text().splitlines()
+    (target / 'metrics.csv').write_text('\n'.join(lines[:1 + keep_rows]) + '\n')
+    with reader.open_bag(source / 'bag') as bag:
+        messages = list(bag.messages())
+        topics, custom = bag.topics, bag.custom_data
+    diagnostics = [i for i, (topic, _, _) in enumerate(messages) if topic == '/diagnostics']
+    start = diagnostics[before_diagnostics - 2] + 1 if before_diagnostics > 1 else 0
+    end = diagnostics[before_diagnostics - 1]
+    cut = start + (end - start) // 2
+    assert sum(t == '/controller_targets' for t, _, _ in messages[start:cut]) == 12
+    with writer.BagWriter(target / 'bag', 'mcap', custom, compression='zstd') as copy:
+        for topic in topics.values():
+            copy.add_topic(topic.name, topic.msgtype, topic.offered_qos)
+        for topic, stamp, data in messages[:cut]:
+            copy.write(topic, stamp, data)
+
+
+@pytest.mark.parametrize('stopped_in', [3, 1])
+def test_a_run_stopped_mid_iteration_reports_its_complete_iterations_only(recorded_run,
+                                                                          tmp_path, stopped_in):
+    run = tmp_path / 'stopped'
+    cut_run(recorded_run, run, stopped_in, keep_rows=stopped_in - 1)
+    assert cli.main(['analyze', str(run), '--no-figures']) == 0
+    summary = json.loads((run / 'analysis' / 'analysis.json').read_text())
+    assert summary['iterations'] == stopped_in - 1 and summary['matches_metrics_csv']
+    assert any(f'the bag ends during iteration {stopped_in}' in w for w in summary['warnings'])
+    with open(run / 'analysis' / 'analysis.csv', newline='') as stream:
+        rows = list(csv.DictReader(stream))
+    assert [int(r['iteration']) for r in rows] == list(range(1, stopped_in))
+    with open(recorded_run / 'metrics.csv', newline='') as stream:
+        recorded = list(csv.DictReader(stream))
+    if rows:
+        assert rows[-1]['diversity'] == recorded[stopped_in - 2]['diversity']
+        assert summary['collection_size'] == int(recorded[stopped_in - 2]['collection_size'])
+    else:      # stopped in the first iteration: nothing complete, every metric null
+        assert summary['collection_size'] == 0
+        assert summary['metrics'] and set(summary['metrics'].values()) == {None}

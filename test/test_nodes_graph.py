@@ -190,7 +190,8 @@ def test_raed_cell_drops_junk_stops_with_a_checkpoint_and_resumes_to_the_same_co
     assert second.processes['raed_cell'].returncode == 0, '\n'.join(world.lines[-60:])
     assert_same_collection(out, inprocess)
     assert injector.episodes >= TINY['aurora.batch_size']
-    assert world.log_contains('has a publisher that is not simulator_node: /junk_injector')
+    assert world.log_contains('has a publisher that is not a cell node (simulator_node or '
+                              'episode_bridge_node): /junk_injector')
     for reason in ('dropped observation: Image is 39x40',
                    "dropped observation: Image encoding 'rgb8'",
                    'dropped observation: unknown episode id',

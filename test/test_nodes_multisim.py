@@ -62,24 +62,46 @@ def test_work_pool_shares_by_credit_and_hands_back_a_lost_simulators_episodes():
     assert [s.identity for s in pool.live()] == ['b#h:3']
 
 
-def test_work_pool_sends_again_what_is_out_past_the_deadline_in_episode_order():
+def test_work_pool_takes_back_what_is_out_past_the_deadline_and_drops_a_stalled_simulator():
     clock = Clock()
-    pool = work_pool.WorkPool(floor_s=5.0, factor=10.0, clock=clock)
+    pool = work_pool.WorkPool(floor_s=5.0, factor=10.0, clock=clock, max_misses=3)
     pool.announce('a#h:1', 'a', taken=0, capacity=8, chunk_size=8, chunk_s=0.1)
-    simulator = pool.live()[0]
-    pool.assign([5, 3, 9])
+    pool.announce('b#h:2', 'b', taken=0, capacity=8, chunk_size=8, chunk_s=0.1)
+    a, b = pool.live()
+    pool.assign([5, 3, 9])                      # all to a (one chunk of 8)
     clock.now = 2.0
-    pool.assign([1, 7])
+    pool.sent(a, 1)
+    pool.sent(a, 7)
     clock.now = 4.0
-    pool.sent(simulator, 3)           # sent again: its deadline starts over
+    pool.sent(a, 3)                             # sent again: its deadline starts over
     assert pool.overdue() == []
-    clock.now = 5.5
-    assert [(s.identity, e) for s, e in pool.overdue()] == [('a#h:1', [5, 9])]
-    clock.now = 7.5
-    assert [e for _, e in pool.overdue()] == [[1, 5, 7, 9]]
-    pool.finished(5)
-    clock.now = 9.5
-    assert [e for _, e in pool.overdue()] == [[1, 3, 7, 9]]
+    clock.now = 5.5                             # 5 and 9 are late: taken back, miss 1
+    assert [(s.identity, e, d) for s, e, d in pool.overdue()] == [('a#h:1', [5, 9], False)]
+    assert list(a.out) == [1, 7, 3] and a.misses == 1
+    pool.finished(1)                            # a finished one: alive, misses reset
+    assert a.misses == 0 and a.waited_s == 3.5
+    # The wait a finished episode needed raises the deadline: 2 x 3.5 s = 7 s.
+    assert pool.deadline(a) == 7.0
+    clock.now = 9.5                             # 7 waited 7.5 s: miss 1 again
+    assert [e for _, e, _ in pool.overdue()] == [[7]]
+    clock.now = 11.5                            # 3 waited 7.5 s: miss 2
+    assert [e for _, e, _ in pool.overdue()] == [[3]]
+    pool.sent(a, 20)
+    pool.sent(a, 21)
+    clock.now = 19.0                            # miss 3 in a row: dropped, all taken back
+    assert [(s.identity, e, d) for s, e, d in pool.overdue()] == [('a#h:1', [20, 21], True)]
+    assert a.dropped and a.credit() == 0 and pool.live() == [b]
+    pool.announce('a#h:1', 'a', taken=3, capacity=8, chunk_size=8, chunk_s=0.1)
+    assert pool.live() == [b] and not pool.all_dropped()    # asking does not undo it
+    assert [s.identity for _, s in pool.assign([30, 31])] == ['b#h:2', 'b#h:2']
+    clock.now = 40.0
+    pool.overdue()
+    pool.sent(b, 32)
+    for now in (60.0, 80.0, 100.0):
+        clock.now = now
+        pool.overdue()
+        pool.sent(b, 33)
+    assert b.dropped and pool.all_dropped() and pool.live() == []
 
 
 def simulator_parameters(count):
@@ -275,3 +297,22 @@ def test_a_training_longer_than_the_loss_deadline_loses_no_simulator(ros_world, 
     trainings = training_seconds(out)
     assert trainings and max(trainings) > 1.5 * floor_s, trainings   # past the deadline
     assert not ros_world.log_contains('lost (silent'), '\n'.join(ros_world.lines[-60:])
+
+
+def test_a_simulator_waiting_for_verdicts_does_not_miss():
+    # Its episodes wait for a lost distraction node: they go out again (the
+    # restarted distraction node answers the copies), and it is not dropped.
+    clock = Clock()
+    pool = work_pool.WorkPool(floor_s=5.0, factor=10.0, clock=clock, max_misses=2)
+    pool.announce('a#h:1', 'a', taken=0, capacity=8, chunk_size=8, chunk_s=0.1, waiting=3)
+    a, = pool.live()
+    pool.assign([1, 2, 3])
+    for now in (6.0, 12.0, 18.0):
+        clock.now = now
+        assert [(e, d) for _, e, d in pool.overdue()] == [([1, 2, 3], False)]
+        for episode_id in (1, 2, 3):
+            pool.sent(a, episode_id)
+    assert a.misses == 0 and not a.dropped
+    with pytest.raises(ValueError, match='waiting'):
+        work_pool.clamp_waiting(-1)
+    assert work_pool.clamp_waiting(10 ** 9) == work_pool.LIMITS['waiting'][1]

@@ -17,7 +17,8 @@ ROLES = {'aurora_node.py': topics.AURORA, 'episode_client.py': topics.AURORA,
 # Node modules that also create endpoints, outside the episode contract: the
 # stand-in cell speaks a camera's and an arm's topics, the recorder and the replay
 # take their topics from a parameter / a bag.
-OUTSIDE_CONTRACT = {'live_cell_node.py', 'recorder_node.py', 'replay.py'}
+OUTSIDE_CONTRACT = {'live_cell_node.py', 'recorder_node.py', 'replay.py',
+                    'operator_terminal.py'}
 
 
 def readme_table(heading):
@@ -47,7 +48,7 @@ def test_readme_topic_table_is_the_contract():
         source, _, sinks = ends.partition('->')
         assert [s.strip() for s in source.split(',')] == list(topic.publishers), name
         assert [s.strip() for s in sinks.split(',')] == list(topic.subscribers), name
-        main, *others = re.findall(r'\b(EPISODE|SENSOR|LATCHED)\b', profile)
+        main, *others = re.findall(r'\b(EPISODE|SENSOR|LATCHED|RESULTS)\b', profile)
         assert main == topic.qos and tuple(others) == topic.subscriber_qos, name
         assert message == topic.message, name
 
@@ -89,8 +90,13 @@ def endpoints():
                     f'{module}:{node.lineno}: topic names come from raed_ros.contract.topics'
                 continue
             profile = node.args[2 if kind == 'publisher' else 3]
-            profile = profile.attr if (isinstance(profile, ast.Attribute)
-                                       and profile.value.id == 'qos') else None
+            if (isinstance(profile, ast.Call) and isinstance(profile.func, ast.Attribute)
+                    and profile.func.attr in ('inbound', 'observation_qos')):
+                # aurora_node's bounded result queues (qos.inbound): RESULTS.
+                profile = 'RESULTS'
+            else:
+                profile = profile.attr if (isinstance(profile, ast.Attribute)
+                                           and profile.value.id == 'qos') else None
             yield role, kind, message.id, getattr(topics, name.attr), profile
 
 

@@ -143,7 +143,9 @@ def test_segmentation_keeps_every_object_and_drops_arm_table_and_edges():
     cell.close()
 
 
-@pytest.mark.parametrize('encoding', sorted(frames.ENCODINGS))
+# The exact 8-bit and depth-like ones; test/test_bridge_frames.py has every encoding.
+@pytest.mark.parametrize('encoding', ['16UC1', '32FC1', 'bgr8', 'bgra8', 'mono16', 'mono8',
+                                      'rgb8', 'rgba8'])
 def test_every_supported_encoding_decodes_to_rgb(encoding):
     rgb = np.zeros((6, 5, 3), dtype=np.uint8)
     rgb[2, 3] = (255, 140, 0)
@@ -167,8 +169,8 @@ def test_every_supported_encoding_decodes_to_rgb(encoding):
 
 
 def test_bad_frames_raise_clear_errors():
-    with pytest.raises(frames.UnsupportedEncoding, match='yuv422'):
-        frames.to_rgb(2, 2, 'yuv422', 0, 4, bytes(8))
+    with pytest.raises(frames.UnsupportedEncoding, match='nv21'):
+        frames.to_rgb(2, 2, 'nv21', 0, 2, bytes(6))
     with pytest.raises(ValueError, match='bytes'):
         frames.to_rgb(4, 4, 'rgb8', 0, 12, bytes(10))
     with pytest.raises(ValueError, match='step'):
@@ -202,10 +204,12 @@ def test_homography_maps_the_corners_and_rescales_with_the_image():
 def test_arm_plan_refuses_targets_outside_the_limits_or_too_fast():
     config = CellConfig()
     limits = arm.ArmLimits(lower=(-1.0,) * 4, upper=(1.0,) * 4)
-    points = arm.plan('air_hockey', [0.5, 0.55, 0.45, 0.5], limits, config)
+    points = arm.plan('air_hockey', [0.5, 0.55, 0.45, 0.5], limits, config, mapping='paper')
     assert [t for t, _ in points] == [10.0]
     with pytest.raises(ValueError, match='joint_2 target'):
-        arm.plan('air_hockey', [0.5, 0.9, 0.5, 0.5], limits, config)
+        arm.plan('air_hockey', [0.5, 0.9, 0.5, 0.5], limits, config, mapping='paper')
+    with pytest.raises(ValueError, match='controller_mapping'):
+        arm.plan('air_hockey', [0.5] * 4, limits, config, mapping='degrees')
     slow = arm.ArmLimits(max_joint_speed=0.1)
     with pytest.raises(ValueError, match='max_joint_speed'):
         arm.plan('object_arrangement', [0.5] * 4 + [1.0] * 4, slow, config)
@@ -215,6 +219,24 @@ def test_arm_plan_refuses_targets_outside_the_limits_or_too_fast():
         arm.ArmLimits(joint_names=('a', 'a', 'b', 'c'))
     with pytest.raises(ValueError, match='lower'):
         arm.ArmLimits(lower=(1.0,) * 4, upper=(0.0,) * 4)
+
+
+def test_the_real_cell_mapping_puts_every_controller_inside_each_joints_limits():
+    config = CellConfig()
+    limits = arm.ArmLimits(lower=(-3.0, -2.0, -1.0, 0.0), upper=(3.0, 2.0, 0.5, 1.0),
+                           max_joint_speed=10.0)
+    for controller in ([0.0] * 4, [1.0] * 4, [0.9, 0.1, 0.99, 0.5]):
+        (_, angles), = arm.plan('air_hockey', controller, limits, config)
+        assert all(lo <= a <= hi for a, lo, hi in zip(angles, limits.lower, limits.upper))
+        assert angles == pytest.approx([lo + c * (hi - lo) for c, lo, hi in
+                                        zip(controller, limits.lower, limits.upper)])
+    # With limits of +-pi it is the paper's (the simulator's) mapping exactly.
+    default = arm.ArmLimits(max_joint_speed=10.0)
+    controller = [0.1, 0.35, 0.8, 0.95, 0.0, 1.0, 0.5, 0.25]
+    ours = arm.plan('object_arrangement', controller, default, config)
+    paper = arm.plan('object_arrangement', controller, default, config, mapping='paper')
+    assert [t for t, _ in ours] == [t for t, _ in paper]
+    assert np.allclose([a for _, a in ours], [a for _, a in paper], atol=1e-12)
 
 
 def test_calibration_finds_the_stand_in_corners_and_they_serve_the_bridge():
@@ -245,3 +267,29 @@ def test_batch_timeout_grows_with_the_cells_episode_time():
     assert EpisodeClient.result_timeout_s(client, 2) == 120.0
     client.params['episode_time_s'] = 0.0                # a simulator: the fixed timeout
     assert EpisodeClient.result_timeout_s(client, 256) == 120.0
+
+
+def test_the_stand_in_says_when_it_runs_below_the_asked_real_time_factor():
+    from raed_ros.nodes.live_cell_node import pace_line
+    assert pace_line(10.0, 300.0, 30.0) is None                  # 10 x: as asked
+    assert pace_line(10.0, 280.0, 30.0) is None                  # within 10%
+    line = pace_line(10.0, 180.0, 30.0)
+    assert '10 asked, 6.00 achieved over the last 30 s' in line
+    assert pace_line(0.0, 1.0, 30.0) is None                     # as fast as possible
+
+
+def test_corners_follow_another_camera_mode_through_the_intrinsics():
+    camera = stand_in_camera.CameraModel()
+    view = table.TableView(camera.table_corners(), (640, 480), [])
+    k_4_3 = [500.0, 0.0, 320.0, 0.0, 500.0, 240.0, 0.0, 0.0, 1.0]
+    # A 16:9 mode that crops 60 rows off the top and bottom: the pixels move up 60.
+    k_16_9 = [500.0, 0.0, 320.0, 0.0, 500.0, 180.0, 0.0, 0.0, 1.0]
+    cropped = view.for_intrinsics(k_4_3, k_16_9, 640, 360)
+    assert np.allclose(cropped.corners, view.corners - [0.0, 60.0])
+    assert cropped.image_size == (640, 360)
+    # ... and a 1280 x 720 mode of it (twice the focal length and centre): twice that.
+    k_hd = [1000.0, 0.0, 640.0, 0.0, 1000.0, 360.0, 0.0, 0.0, 1.0]
+    assert np.allclose(view.for_intrinsics(k_4_3, k_hd, 1280, 720).corners,
+                       (view.corners - [0.0, 60.0]) * 2)
+    assert view.inside() and not table.TableView(view.corners + [400.0, 0.0], (640, 480),
+                                                 []).inside()

@@ -4,28 +4,21 @@ The real-cell graph: aurora_node + episode_bridge_node + live_cell_node, and bad
 End to end, a tiny AURORA run goes through the bridge onto the live stand-in
 cell (camera frames, arm commands, reset service, /clock with use_sim_time)
 for both scenarios and both arm interfaces, faster than real time, and writes
-its run directory. Then the bridge alone, with this test as camera and arm:
-refused targets, an unsupported encoding, no frames, frames of another size,
-an arm that does not move; each episode fails clearly and the next one runs.
+its run directory. The bridge alone, with a test as its camera and arm, is
+test/test_real_bridge.py.
 """
 
 import csv
 import json
-import math
-import time
+import pathlib
 
-from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
 from raed_ros import run_config
 from raed_ros.aurora.recorder import config_document
-from raed_ros.contract import topics
-from raed_ros.nodes import cell, convert, qos
-from rclpy.duration import Duration
+from raed_ros.nodes import cell
 from rclpy.qos import qos_profile_sensor_data
 from sensor_msgs.msg import CameraInfo, Image, JointState
-from std_msgs.msg import Empty
-from std_srvs.srv import Trigger
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 pytest_plugins = ['test_nodes_harness']   # the ros_world fixture
@@ -51,11 +44,16 @@ def test_aurora_runs_on_the_live_stand_in_through_the_bridge(ros_world, tmp_path
     config.write_text(config_document(run_config.load(None, dict(TINY, scenario=scenario))))
     out = tmp_path / 'run'
     bridge = dict(FAST_ARM, ground_truth='camera' if camera_truth else 'none')
+    # Cameras as labs have them: a usb_cam-like yuv422 stream, or the bridge on
+    # image_transport's compressed topic (jpeg; the raw stream is recorded).
+    stand_in = dict(STAND_IN, camera_encoding='rgb8' if camera_truth else 'yuv422',
+                    camera_compressed='jpeg' if camera_truth else '')
+    bridge['image_transport'] = 'compressed' if camera_truth else 'raw'
     # The air-hockey run is also recorded, camera stream included (raed cell --real-stand-in
     # --record --record-camera).
     commands = cell.stand_in_commands(
         str(config), out, arm_interface=interface, real_time_factor=10.0,
-        node_parameters={'live_cell_node': STAND_IN, 'episode_bridge_node': bridge,
+        node_parameters={'live_cell_node': stand_in, 'episode_bridge_node': bridge,
                          'aurora_node': {'ground_truth': camera_truth,
                                          'progress_every_s': 0.3}},
         record='mcap' if camera_truth else None, record_camera=camera_truth)
@@ -114,157 +112,15 @@ def assert_recorded(bag, episodes):
     assert '/distractions' not in counts and '/clean_targets' not in counts
 
 
-# --- the bridge alone, this test as its camera and arm --------------------------------
-
-BRIDGE = {'scenario': 'air_hockey', 'cell.duration_s': 1.0, 'reset': 'service',
-          'reset_timeout_s': 1.0,
-          'arm_interface': 'forward_position', 'camera_timeout_s': 1.0, 'arm_timeout_s': 1.0,
-          'joint_lower': [-3.0] * 4, 'joint_upper': [3.0] * 4}
-
-
-class FakeCell:
-    """This test's camera (any encoding / size) and arm (joint_states), on timers."""
-
-    def __init__(self, world):
-        from raed_ros.cell import live, stand_in_camera
-        self.node = world.node('fake_cell')
-        self.images = self.node.create_publisher(Image, 'image', qos_profile_sensor_data)
-        self.infos = self.node.create_publisher(CameraInfo, 'camera_info',
-                                                qos_profile_sensor_data)
-        self.joints = self.node.create_publisher(JointState, 'joint_states', 10)
-        self.commands = self.node.create_publisher(JointState, topics.CONTROLLER_TARGETS,
-                                                   qos.EPISODE)
-        self.statuses, self.observations = {}, {}
-        self.node.create_subscription(DiagnosticArray, 'episode_status', self.on_status,
-                                      qos.EPISODE)
-        self.node.create_subscription(Image, topics.OBSERVATION, self.on_observation,
-                                      qos.EPISODE)
-        scene = live.LiveCell('air_hockey')
-        self.camera = stand_in_camera.CameraModel(width=320, height=240)
-        self.rgb = stand_in_camera.render(self.camera, *scene.scene(), 1)
-        scene.close()
-        self.encoding, self.info_size, self.moving = None, (640, 480), True
-        self.reset_answer = True
-        self.stamp_offset_s = 0.0                     # a camera on another clock
-        self.service = self.node.create_service(Trigger, 'reset_scene', self.on_reset)
-        self.node.create_timer(0.03, self.tick)
-
-    def on_reset(self, request, response):
-        response.success, response.message = self.reset_answer, 'gripper stuck'
-        return response
-
-    def tick(self):
-        stamp = self.node.get_clock().now().to_msg()
-        if self.moving:
-            angle = math.sin(time.monotonic())
-            self.joints.publish(JointState(name=[f'joint_{i}' for i in range(1, 5)],
-                                           position=[angle, 0.0, 0.0, 0.0]))
-        if self.encoding is None:
-            return
-        info = CameraInfo(width=self.info_size[0], height=self.info_size[1])
-        info.header.stamp = stamp
-        self.infos.publish(info)
-        image = Image(height=240, width=320, encoding=self.encoding, step=960)
-        image.header.stamp = (self.node.get_clock().now()
-                              + Duration(seconds=self.stamp_offset_s)).to_msg()
-        image.data = self.rgb.tobytes()
-        self.images.publish(image)
-
-    def on_status(self, msg):
-        for status in msg.status:
-            values = {kv.key: kv.value for kv in status.values}
-            self.statuses[int(values['episode'])] = status.message
-
-    def on_observation(self, msg):
-        episode_id, observation = convert.image_to_observation(msg)
-        self.observations[episode_id] = observation
-
-    def send(self, episode_id, controller=(0.5, 0.6, 0.5, 0.5)):
-        self.commands.publish(convert.controller_to_joint_state(list(controller), episode_id))
-
-
-def test_bridge_fails_bad_episodes_clearly_and_goes_on(ros_world):
-    from raed_ros.nodes.launcher import module_command, node_arguments
-    ros_world.launch({'episode_bridge_node': module_command('episode_bridge_node')
-                      + node_arguments(parameters=BRIDGE)}, main='episode_bridge_node')
-    fake = FakeCell(ros_world)
-    ros_world.spin_until(lambda: fake.commands.get_subscription_count() > 0
-                         and fake.images.get_subscription_count() > 0, 30.0, 'the bridge')
-
-    def outcome(episode_id, timeout_s=20.0):
-        ros_world.spin_until(lambda: episode_id in fake.statuses
-                             or episode_id in fake.observations, timeout_s,
-                             f'episode {episode_id}')
-        return fake.statuses.get(episode_id)
-
-    fake.send(1, (0.9999, 0.5, 0.5, 0.5))              # 3.14 rad > joint_upper 3.0
-    assert outcome(1).startswith('refused') and 'joint_1' in outcome(1)
-    fake.encoding = 'yuv422'
-    fake.send(2)
-    fake.send(3)
-    assert 'unsupported encoding' in outcome(2) and 'unsupported encoding' in outcome(3)
-    assert sum('unsupported image encoding' in line for line in ros_world.lines) == 1
-    fake.encoding = None                                # no frames at all
-    fake.send(4)
-    assert outcome(4).startswith('camera timeout')
-    fake.encoding = 'rgb8'                              # frames of another size
-    fake.send(5)
-    ros_world.spin_until(lambda: ros_world.log_contains('until camera_info matches'), 20.0,
-                         'the size warning')
-    fake.info_size = (320, 240)                          # camera_info now agrees
-    assert outcome(5) is None
-    assert fake.observations[5].max() > 0.99             # the puck, through the rescaled corners
-    fake.moving = False                                  # the arm stands still
-    fake.send(6)
-    assert outcome(6).startswith('arm timeout')
-    fake.moving = True
-    fake.send(7)
-    assert outcome(7) is None                           # and the bridge goes on
-    fake.stamp_offset_s = 1000.0                        # frames from another clock, ahead
-    fake.send(10)
-    assert 'far after the episode window' in outcome(10)
-    fake.stamp_offset_s = -1000.0                       # ... or behind
-    fake.send(11)
-    assert outcome(11).startswith('camera timeout')
-    fake.stamp_offset_s = 0.0
-    fake.reset_answer = False                           # the reset service says no
-    fake.send(8)
-    assert outcome(8) == 'reset: reset_scene failed (gripper stuck)'
-    fake.node.destroy_service(fake.service)             # ... or is gone
-    fake.send(9)
-    assert outcome(9).startswith('reset timeout: service reset_scene did not answer')
-
-
-def test_operator_reset_waits_for_scene_ready(ros_world):
-    from raed_ros.nodes.launcher import module_command, node_arguments
-    parameters = dict(BRIDGE, reset='operator', operator_timeout_s=1.5)
-    ros_world.launch({'episode_bridge_node': module_command('episode_bridge_node')
-                      + node_arguments(parameters=parameters)}, main='episode_bridge_node')
-    fake = FakeCell(ros_world)
-    fake.encoding, fake.info_size = 'rgb8', (320, 240)
-    ready = fake.node.create_publisher(Empty, 'scene_ready', 10)
-    ros_world.spin_until(lambda: fake.commands.get_subscription_count() > 0
-                         and ready.get_subscription_count() > 0, 30.0, 'the bridge')
-    fake.send(1)                                        # nobody resets the scene
-    ros_world.spin_until(lambda: 1 in fake.statuses, 20.0, 'the operator timeout')
-    assert fake.statuses[1] == 'reset timeout: no scene_ready from the operator in time'
-    fake.send(2)
-    ros_world.spin_until(lambda: ros_world.log_contains('episode 2: reset the scene'), 20.0,
-                         'the request to the operator')
-    ready.publish(Empty())
-    ros_world.spin_until(lambda: 2 in fake.observations or 2 in fake.statuses, 20.0,
-                         'episode 2')
-    assert 2 in fake.observations
-
-
-def test_failed_episodes_are_resent_then_told_without(ros_world, tmp_path):
-    # Joint limits of +-2.6 rad refuse about half of the controllers (a value
-    # beyond 0.914 or below 0.086): each is reported on episode_status, re-sent
-    # once (max_resends 1), refused again and told to AURORA without a result.
+def test_refused_controllers_are_told_without_a_reset_or_a_resend(ros_world, tmp_path):
+    # Joints turning at most 1.3 rad/s over a 2 s episode refuse about half of
+    # the controllers (a joint value below 0.086 or above 0.914): each is
+    # refused before any reset, on episode_status with retry false, and told
+    # to AURORA without a result at once; the others run.
     config = tmp_path / 'tiny.yaml'
     config.write_text(config_document(run_config.load(None, dict(TINY, scenario='air_hockey'))))
     out = tmp_path / 'run'
-    bridge = dict(FAST_ARM, joint_lower=[-2.6] * 4, joint_upper=[2.6] * 4)
+    bridge = dict(FAST_ARM, max_joint_speed=1.3)
     commands = cell.stand_in_commands(
         str(config), out, real_time_factor=10.0,
         node_parameters={'live_cell_node': STAND_IN, 'episode_bridge_node': bridge,
@@ -272,8 +128,11 @@ def test_failed_episodes_are_resent_then_told_without(ros_world, tmp_path):
     status = ros_world.launch(commands).wait(GRAPH_TIMEOUT_S)
     log = '\n'.join(ros_world.lines[-80:])
     assert status == 0, log
-    assert ros_world.log_contains('; sending it again'), log
-    assert ros_world.log_contains('telling AURORA without it'), log
+    assert ros_world.log_contains('cannot run it: telling AURORA without it'), log
+    assert ros_world.log_contains('(not sent, never re-sent)'), log
+    refused = [line for line in ros_world.lines if 'refused: stage 1' in line
+               and 'failed (' in line]
+    assert refused == [], refused                       # never re-sent as a failure
     with open(out / 'metrics.csv', newline='') as stream:
         rejected = sum(int(row['rejected']) for row in csv.DictReader(stream))
     assert rejected >= 1
@@ -331,3 +190,41 @@ def test_the_camera_stream_is_recorded_only_from_the_real_cell(tmp_path):
         assert done.returncode == 2, done.stdout + done.stderr
         assert ('is for --real-stand-in' in done.stdout if not extra
                 else '--record-camera needs --record' in done.stdout)
+
+
+def test_the_real_cell_template_runs_on_the_stand_in_with_an_operator(ros_world, tmp_path):
+    # config/real_cell.yaml as a lab copies it (operator reset, joint limits of +-2.0
+    # on joints 2-4): every controller fits the arm, an operator (this test, on
+    # cell_state) resets each episode, and the command line's out_dir wins over
+    # the file's aurora_node section (runs/real).
+    from diagnostic_msgs.msg import DiagnosticArray
+    from raed_ros.contract import topics
+    from raed_ros.nodes import qos
+    from std_msgs.msg import Empty
+    out = tmp_path / 'run'
+    template = pathlib.Path(__file__).resolve().parents[1] / 'config' / 'real_cell.yaml'
+    commands = cell.stand_in_commands(
+        str(template), out, overrides={'aurora.iterations': 1, 'aurora.batch_size': 4},
+        real_time_factor=10.0, node_parameters={'live_cell_node': STAND_IN})
+    operator = ros_world.node('operator')
+    ready = operator.create_publisher(Empty, 'scene_ready', 10)
+    asked = []
+
+    def on_state(msg):
+        values = {kv.key: kv.value for kv in msg.status[0].values}
+        if values['state'] == 'waiting_for_reset' and values['episode'] not in asked:
+            asked.append(values['episode'])
+            ready.publish(Empty())
+    operator.create_subscription(DiagnosticArray, topics.CELL_STATE, on_state, qos.LATCHED)
+    graph = ros_world.launch(commands)
+    ros_world.spin_until(lambda: graph.processes['aurora_node'].poll() is not None,
+                         GRAPH_TIMEOUT_S, 'the run')
+    log = '\n'.join(ros_world.lines[-60:])
+    assert graph.wait(30.0) == 0, log
+    summary = json.loads((out / 'summary.json').read_text())
+    assert summary['iterations'] == 1
+    with open(out / 'metrics.csv', newline='') as stream:
+        row, = list(csv.DictReader(stream))
+    assert int(row['rejected']) == 0, log                  # every controller fits the arm
+    assert len(asked) == 4                                  # one reset per episode
+    assert not ros_world.log_contains('refused'), log

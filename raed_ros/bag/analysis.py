@@ -13,6 +13,14 @@ own, distraction-free ones from the recorded clean re-evaluation, through the
 run recorder's own ``measure``. ``analysis.csv`` gets one row per iteration;
 with the run's ``metrics.csv`` beside the bag both are compared value by
 value (they must be equal to the last digit).
+
+Only complete iterations are rebuilt: those whose ``diagnostics`` (published
+by aurora_node once an iteration is done) the bag holds. A run stopped
+mid-iteration leaves that iteration's commands and some results in the bag
+but not its diagnostics (nor a metrics.csv row): it is left out, with a
+warning. Bags of one run session (a respawned recorder's ``bag.1``: the same
+``raed_ros.run_id``) are one segment; a gap between them (what arrived while
+no recorder ran) ends the rebuild at the last iteration the bags hold whole.
 """
 
 import csv
@@ -27,10 +35,13 @@ from raed_ros import run_config as run_config_io
 from raed_ros.bag import episodes as episodes_io
 from raed_ros.bag import reader
 from raed_ros.bag.writer import READABLE_FORMATS
+from raed_ros.contract import topics
 import yaml
 
 BAG_NAME = 'bag'
 BUDGET_KEY = 'aurora.iterations'
+ROW_FIELDS = ('iteration', 'episodes', 'observations', 'ground_truths', 'applied_distractions',
+              'distracted', 'collection_size', 'l', 'added', 'rejected')
 COMPARED = ('collection_size', 'l', 'added', 'rejected')
 ANGLE_TOLERANCE = 1e-9
 
@@ -45,7 +56,8 @@ def find_bags(path):
     if (path / 'metadata.yaml').is_file() or any(path.glob('*.mcap')) or \
             any(path.glob('*.db3')):
         return [path]
-    bags = sorted((p for p in path.glob(BAG_NAME + '*') if p.is_dir()),
+    bags = sorted((p for p in path.glob(BAG_NAME + '*') if p.is_dir()
+                   and not p.name.startswith('.')),
                   key=lambda p: (len(p.name), p.name))
     if not bags:
         raise AnalysisError(f'{path}: neither a bag nor a run directory with a {BAG_NAME}/ '
@@ -114,6 +126,10 @@ class _CleanFromBag:
         if len(ids) < len(controllers):
             raise AnalysisError('the bag holds fewer clean re-evaluation episodes than the '
                                 'metrics need (recording started late or stopped early)')
+        if ids and ids[-1] - ids[0] != len(ids) - 1:
+            # A session gives its clean re-runs consecutive ids: some were never recorded.
+            raise AnalysisError('clean re-evaluation episodes are missing from the bag (a gap '
+                                'in the recording: the recorder died and was respawned?)')
         _check_commands(self.episodes.clean_commands, ids, np.asarray(controllers),
                         'clean re-evaluation command')
         missing = [i for i in ids if i not in self.episodes.truths]
@@ -162,10 +178,34 @@ def _as_happened_only(recorder_class):
 
 
 def _iterations(episodes, search):
-    """Return how many iterations the bag covers (its diagnostics, else its commands)."""
+    """
+    Return how many iterations the bag shows complete.
+
+    The last iteration whose diagnostics it holds; none when it recorded the
+    diagnostics topic and got none (a run stopped in its first iteration).
+    A bag without that topic: every iteration its commands cover.
+    """
     done = [int(values['iteration']) for _, values in episodes.diagnostics
             if 'iteration' in values]
-    return max(done) if done else search.iterations
+    if done:
+        return max(done)
+    return 0 if topics.DIAGNOSTICS in episodes.recorded else search.iterations
+
+
+def _diagnostics_of(episodes, iteration):
+    """Return the diagnostics values the run published after ``iteration``, or None."""
+    for _, values in episodes.diagnostics:
+        if values.get('iteration') == str(iteration):
+            return values
+    return None
+
+
+def _told_without(values):
+    """Return how many episodes the run told without a result (rejected, missing)."""
+    try:
+        return int(values.get('rejected', 0)) + int(values.get('missing', 0))
+    except ValueError:
+        return None
 
 
 def rebuild(episodes, run_config, progress=None):
@@ -186,6 +226,13 @@ def rebuild(episodes, run_config, progress=None):
     segments = sorted(episodes.segments or [(1, episodes)], key=lambda s: s[0])
     recorder, rows, warnings = None, [], []
     last = min(_iterations(episodes, search), search.iterations)
+    batch_size = run_config.aurora.batch_size
+    later = sorted(e for e in episodes.commands if e // batch_size + 1 > last)
+    if later and last < search.iterations:
+        reported = f'up to iteration {last}' if last else 'no iteration'
+        warnings.append(f'the bag ends during iteration {last + 1} ({len(later)} command(s) '
+                        f'of iterations after {last}, no diagnostics of them: the run or its '
+                        f'recording stopped mid-iteration): reported {reported}')
     while search.iteration < last:
         batch = search.ask()
         if segments and segments[0][0] <= batch.iteration:
@@ -208,6 +255,20 @@ def rebuild(episodes, run_config, progress=None):
                             f'{rows[-1]["iteration"]}')
             break
         _check_commands(episodes.commands, batch.episode_ids, batch.controllers, 'the command')
+        lacking = sum(int(i) not in episodes.observations for i in batch.episode_ids)
+        published = _diagnostics_of(episodes, batch.iteration)
+        if published is None and episodes.diagnostics:
+            warnings.append(f'iteration {batch.iteration}: its diagnostics are not in the bag '
+                            '(no recorder ran when the run published them: a gap in the '
+                            f'recording); rebuilt up to iteration {batch.iteration - 1}')
+            break
+        told_without = None if published is None else _told_without(published)
+        if told_without is not None and lacking > told_without:
+            warnings.append(f'iteration {batch.iteration}: {lacking} observation(s) are not in '
+                            f'the bag, the run told {told_without} episode(s) without one (a '
+                            'gap in the recording: the recorder died and was respawned?); '
+                            f'rebuilt up to iteration {batch.iteration - 1}')
+            break
         observations, truths = [], []
         for episode_id in batch.episode_ids:
             episode_id = int(episode_id)
@@ -270,10 +331,14 @@ def episode_rows(episodes, search, batch_size):
     return rows
 
 
-def write_rows(path, rows):
-    """Write ``rows`` (dicts with the same keys) as a CSV file."""
+EPISODE_FIELDS = ('episode_id', 'iteration', 'observation', 'verdict', 'applied', 'moved',
+                  'kept')
+
+
+def write_rows(path, rows, fieldnames=None):
+    """Write ``rows`` (dicts with the same keys; ``fieldnames`` when none) as a CSV file."""
     with open(path, 'w', newline='') as stream:
-        writer = csv.DictWriter(stream, fieldnames=list(rows[0]))
+        writer = csv.DictWriter(stream, fieldnames=list(rows[0]) if rows else fieldnames)
         writer.writeheader()
         writer.writerows(rows)
 
@@ -316,6 +381,7 @@ def load(path):
     # last session's config has the run's final budget; everything else must match.
     config = run_config_of(bags[-1])
     episodes = episodes_io.Episodes()
+    sessions = []   # the run id of each segment
 
     def comparable(run_config):
         parameters = run_config.to_parameters()
@@ -329,6 +395,9 @@ def load(path):
         if bag.recovered:
             warnings.append(f'{bag.path}: recovered ({bag.custom_data["raed_ros.recovered"]}); '
                             'messages after the last flush are lost')
+        if 'raed_ros.repaired' in bag.custom_data:
+            warnings.append(f'{bag.path}: repaired ({bag.custom_data["raed_ros.repaired"]}); '
+                            'messages after its last flush are lost')
         start = bag.custom_data.get('raed_ros.recording_start', 'unknown')
         if start != 'start':
             warnings.append(f'{bag.path}: recording started {start}')
@@ -338,9 +407,14 @@ def load(path):
             for key, value in getattr(part, name).items():
                 if key < episodes_io.CLEAN_EPISODE_IDS:
                     table.setdefault(key, value)
-        if part.commands:
+        episodes.recorded |= part.recorded
+        session = bag.custom_data.get('raed_ros.run_id', '')
+        if part.commands and session and sessions and sessions[-1] == session:
+            _merge(episodes.segments[-1][1], part)   # a respawned recorder: the same session
+        elif part.commands:
             first = min(part.commands) // config.aurora.batch_size + 1
             episodes.segments.append((first, part))
+            sessions.append(session)
         episodes.diagnostics += part.diagnostics
         episodes.bds += part.bds
         episodes.counts.update(part.counts)
@@ -350,6 +424,15 @@ def load(path):
         warnings.append(f'{episodes.counts["undecodable"]} message(s) did not decode, e.g. '
                         + '; '.join(episodes.problems[:3]))
     return bags, episodes, config, warnings
+
+
+def _merge(into, part):
+    """Add the episodes of ``part`` that ``into`` lacks (the next bag of one session)."""
+    for name in ('commands', 'clean_commands', 'observations', 'truths', 'verdicts',
+                 'applied'):
+        table = getattr(into, name)
+        for key, value in getattr(part, name).items():
+            table.setdefault(key, value)
 
 
 def finite(value):

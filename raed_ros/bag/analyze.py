@@ -134,20 +134,22 @@ def analyze(path, out=None, retrain_methods=(), figures_on=True, log=print):
     for warning in rebuild_warnings:
         log(f'raed analyze: warning: {warning}')
     warnings = warnings + rebuild_warnings
-    if not rows:
-        raise analysis.AnalysisError(f'{path}: the bag covers no complete iteration')
-    analysis.write_rows(out / 'analysis.csv', rows)
+    from raed_ros.aurora.metrics import metric_names
+    names = metric_names(config.scenario)
+    # Only complete iterations: none when the run stopped during its first.
+    analysis.write_rows(out / 'analysis.csv', rows, analysis.ROW_FIELDS + names)
     per_episode = analysis.episode_rows(episodes, search, config.aurora.batch_size)
-    analysis.write_rows(out / 'episodes.csv', per_episode)
+    analysis.write_rows(out / 'episodes.csv', per_episode, analysis.EPISODE_FIELDS)
     mismatches = sum(1 for r in per_episode if r['verdict'] and r['applied']
                      and r['verdict'] != r['applied'])
     if mismatches:
         warnings.append(f'{mismatches} episode(s) ran with another distraction than drawn')
-    summary = {'bags': [str(b.path) for b in bags], 'iterations': rows[-1]['iteration'],
-               'collection_size': rows[-1]['collection_size'],
+    last = rows[-1] if rows else dict(dict.fromkeys(names), iteration=0, collection_size=0)
+    summary = {'bags': [str(b.path) for b in bags], 'iterations': last['iteration'],
+               'collection_size': last['collection_size'],
                'messages': dict(episodes.counts), 'warnings': warnings,
                'episodes': len(per_episode), 'verdict_mismatches': mismatches,
-               'metrics': {k: analysis.finite(v) for k, v in rows[-1].items()
+               'metrics': {k: analysis.finite(v) for k, v in last.items()
                            if k.startswith(('diversity', 'no_move'))}}
     status = 0
     metrics_csv = run_dir / 'metrics.csv'
@@ -158,8 +160,11 @@ def analyze(path, out=None, retrain_methods=(), figures_on=True, log=print):
         for line in differences[:20]:
             log(f'raed analyze: differs: {line}')
         status = 3 if differences else 0
-    if figures_on:
+    if figures_on and rows:
         summary['figures'] = _figures(out, rows, search, config, episodes, run_dir, recorder)
+    if retrain_methods and not len(search.collection):
+        warnings.append('nothing to retrain on: no complete iteration, an empty collection')
+        retrain_methods = ()
     summary['retrain'] = [retrain(m, search, config, out, figures_on) for m in retrain_methods]
     (out / 'analysis.json').write_text(json.dumps(summary, indent=2) + '\n')
     return status, summary

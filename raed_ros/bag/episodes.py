@@ -16,6 +16,7 @@ also heard another run on its domain changes nothing. Bags of format
 
 import collections
 import dataclasses
+import json
 
 from raed_ros import run_identity
 from raed_ros.bag import graph, messages
@@ -40,9 +41,11 @@ class Episodes:
     bds: list = dataclasses.field(default_factory=list)             # [(t, (N, 2))]
     counts: collections.Counter = dataclasses.field(default_factory=collections.Counter)
     problems: list = dataclasses.field(default_factory=list)
-    # Per bag of a run (a resumed run's recorder starts a new one): its first
+    # Per session of a run (a resumed run's recorder starts a new bag): its first
     # iteration and its own Episodes, whose clean ids restart at CLEAN_EPISODE_IDS.
     segments: list = dataclasses.field(default_factory=list)
+    # The graph topics the bag(s) recorded (relative names), with or without messages.
+    recorded: set = dataclasses.field(default_factory=set)
 
     def clean_ids(self):
         """Return the clean re-evaluation ids, in the order they were given out."""
@@ -72,10 +75,27 @@ class _RunFilter:
         return local if tag == self.tag else None
 
 
+def recorded_topics(bag, namespace=''):
+    """
+    Return the graph topics ``bag`` recorded (relative names), messages or not.
+
+    Its topics (a closed bag lists every recorded topic, with 0 messages too)
+    and the recorder's list (``raed_ros.topics``, written at open: a cut bag
+    has it too).
+    """
+    names = set(bag.topics)
+    try:
+        names |= set(json.loads(bag.custom_data.get('raed_ros.topics', '{}')))
+    except (ValueError, TypeError):
+        pass
+    return {n for n in (graph.relative(name, namespace) for name in names) if n in graph.TOPICS}
+
+
 def index(bag):
     """Read every graph message of ``bag`` (a :class:`raed_ros.bag.reader.Bag`)."""
     namespace = bag.custom_data.get('raed_ros.namespace', '')
     episodes = Episodes()
+    episodes.recorded = recorded_topics(bag, namespace)
     run = _RunFilter(bag.custom_data)
     for topic, stamp, data in bag.messages():
         name = graph.relative(topic, namespace)

@@ -8,6 +8,7 @@ skips such a message, as a node would.
 """
 
 import json
+import struct
 
 import numpy as np
 
@@ -35,6 +36,23 @@ def stamp_id(stamp):
     if stamp.sec < 0 or stamp.nanosec >= NANOSECONDS:
         raise ValueError(f'stamp {stamp.sec}.{stamp.nanosec:09d} encodes no episode id')
     return int(stamp.sec) * NANOSECONDS + int(stamp.nanosec)
+
+
+def header_stamp_id(data):
+    """
+    Return the episode id in ``header.stamp`` of serialized ``data``, without decoding it.
+
+    Every message with a ``std_msgs/Header`` first (JointState, Image ...)
+    holds the stamp right after the 4-byte CDR encapsulation header; a few
+    bytes read instead of a deserialisation (~1 us), for the recorder.
+    """
+    if len(data) < 12 or data[1] not in (0, 1):
+        raise ValueError('not a CDR message with a header')
+    order = '<' if data[1] == 1 else '>'
+    sec, nanosec = struct.unpack_from(order + 'iI', data, 4)
+    if sec < 0 or nanosec >= NANOSECONDS:
+        raise ValueError(f'stamp {sec}.{nanosec:09d} encodes no episode id')
+    return sec * NANOSECONDS + nanosec
 
 
 def joint_state(data):

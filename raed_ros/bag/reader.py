@@ -11,6 +11,7 @@ way callers get the same :class:`Bag`.
 
 import dataclasses
 import json
+import os
 import pathlib
 import sqlite3
 import struct
@@ -172,42 +173,86 @@ def _decompress(compression, body):
     raise BagError(f'MCAP chunk compression {compression!r} is not supported')
 
 
-def _recover_mcap(path, file):
-    """Scan an MCAP file record by record, without its summary section."""
-    data = memoryview(file.read_bytes())
-    if bytes(data[:8]) != MCAP_MAGIC:
-        raise BagError(f'{file}: not an MCAP file')
-    schemas, channels, messages = {}, {}, []
+@dataclasses.dataclass
+class Scanned:
+    """What :func:`scan_mcap` found: schemas, channels, chunk compression, end state."""
 
-    def visit(opcode, body, depth=0):
+    schemas: dict = dataclasses.field(default_factory=dict)    # id -> (name, encoding, text)
+    channels: dict = dataclasses.field(default_factory=dict)   # id -> Topic
+    compressions: set = dataclasses.field(default_factory=set)
+    complete: bool = False      # the data section ended with its Data End record
+
+
+def scan_mcap(file, scanned=None):
+    """
+    Yield ``(topic, log time ns, bytes)`` of every complete message of an MCAP file, in order.
+
+    Reads the file record by record from the start, as a stream (memory
+    mapped: no summary section or index needed), into chunks too, and stops
+    at a record cut short (a killed writer). ``scanned`` (a :class:`Scanned`)
+    collects the schemas, channels (with their message counts) and chunk
+    compressions seen.
+    """
+    import mmap
+    scanned = Scanned() if scanned is None else scanned
+    with open(file, 'rb') as stream:
+        size = os.fstat(stream.fileno()).st_size
+        if size < len(MCAP_MAGIC):
+            raise BagError(f'{file}: empty or cut before its MCAP header')
+        with mmap.mmap(stream.fileno(), 0, access=mmap.ACCESS_READ) as mapped:
+            if mapped[:8] != MCAP_MAGIC:
+                raise BagError(f'{file}: not an MCAP file')
+            view = memoryview(mapped)
+            try:
+                yield from _scan(view, scanned)
+            finally:
+                view.release()
+
+
+def _scan(data, scanned):
+    def visit(opcode, body, depth):
         if opcode == OP_SCHEMA:
             (schema_id,) = _U16.unpack_from(body, 0)
-            schemas[schema_id], _ = _string(body, 2)
+            name, offset = _string(body, 2)
+            encoding, offset = _string(body, offset)
+            (length,) = _U32.unpack_from(body, offset)
+            text = bytes(body[offset + 4:offset + 4 + length]).decode()
+            scanned.schemas[schema_id] = (name, encoding, text)
         elif opcode == OP_CHANNEL:
             channel_id, schema_id = struct.unpack_from('<HH', body, 0)
             topic, offset = _string(body, 4)
             encoding, offset = _string(body, offset)
             metadata = _channel_metadata(body, offset)
-            channels[channel_id] = Topic(topic, schemas.get(schema_id, ''), encoding,
-                                         metadata.get('offered_qos_profiles', ''))
+            name = scanned.schemas.get(schema_id, ('',))[0]
+            scanned.channels[channel_id] = Topic(topic, name, encoding,
+                                                 metadata.get('offered_qos_profiles', ''))
         elif opcode == OP_MESSAGE:
             channel_id, _, log_time = struct.unpack_from('<HIQ', body, 0)
-            channel = channels.get(channel_id)
+            channel = scanned.channels.get(channel_id)
             if channel is not None:
                 channel.count += 1
-                messages.append((channel.name, log_time, bytes(body[22:])))
+                yield channel.name, log_time, bytes(body[22:])
         elif opcode == OP_CHUNK and depth == 0:
             compression, offset = _string(body, 28)
+            scanned.compressions.add(compression)
             (size,) = _U64.unpack_from(body, offset)
-            inner = _decompress(compression, body[offset + 8:offset + 8 + size])
-            for inner_opcode, inner_body in _records(memoryview(inner), 0, len(inner)):
-                visit(inner_opcode, inner_body, depth + 1)
-        return opcode in (OP_DATA_END, OP_FOOTER)
+            inner = memoryview(_decompress(compression, body[offset + 8:offset + 8 + size]))
+            for inner_opcode, inner_body in _records(inner, 0, len(inner)):
+                yield from visit(inner_opcode, inner_body, depth + 1)
+        elif opcode in (OP_DATA_END, OP_FOOTER):
+            scanned.complete = True
 
     for opcode, body in _records(data, 8, len(data)):
-        if visit(opcode, body):
-            break
-    topics = {t.name: t for t in channels.values()}
+        yield from visit(opcode, body, 0)
+        if scanned.complete:
+            return
+
+
+def _recover_mcap(path, file):
+    """Scan an MCAP file record by record, without its summary section."""
+    scanned = Scanned()
+    messages = list(scan_mcap(file, scanned))
+    topics = {t.name: t for t in scanned.channels.values()}
     return Bag(path, 'mcap', sidecar_data(path), topics, True, _messages=messages)
 
 
@@ -228,4 +273,7 @@ def _recover_sqlite(path, file):
                     messages.append((name, stamp, bytes(data)))
     except sqlite3.Error as error:
         raise BagError(f'{file}: unreadable sqlite3 bag: {error}') from None
-    return Bag(path, 'sqlite3', sidecar_data(path), topics, True, _messages=messages)
+    custom = sidecar_data(path)
+    if custom.get('raed_ros.compression') == 'zstd':   # rosbag2's per-message compression
+        messages = [(name, stamp, _decompress('zstd', data)) for name, stamp, data in messages]
+    return Bag(path, 'sqlite3', custom, topics, True, _messages=messages)

@@ -10,6 +10,14 @@ The run's identity (config, seed, package version, git describe, when
 recording started) goes into the bag's ``custom_data`` at close and, for
 a bag that never gets closed, into ``recording.json`` beside the storage file
 at open; :mod:`raed_ros.bag.reader` reads either.
+
+Compression (``compression``): MCAP chunks zstd (level 1, rosbag2's
+``zstd_fast``) or lz4, as rosbag2's MCAP storage writes them (the metadata's
+``compression_*`` stay empty; every MCAP reader decompresses chunks);
+sqlite3 has no chunks, so ``zstd`` there is rosbag2's per-message
+compression (``compression_mode: message``) and lz4 is refused. At close
+the metadata (metadata.yaml, the MCAP's embedded copy, the sqlite3 schema
+row) says ``ros_distro: jazzy`` where rosbags writes its own name.
 """
 
 import importlib.metadata
@@ -21,10 +29,15 @@ import tempfile
 import time
 
 import raed_ros
-from rosbags.rosbag2 import StoragePlugin, Writer
+from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
 from rosbags.typesys import get_typestore, Stores
+import yaml
 
 STORAGES = {'mcap': StoragePlugin.MCAP, 'sqlite3': StoragePlugin.SQLITE3}
+COMPRESSIONS = ('zstd', 'lz4', 'none')
+ZSTD_LEVEL = 1          # MCAP chunks: rosbag2's zstd_fast; ~1 ms a 640 x 480 frame pair
+ROS_DISTRO = 'jazzy'    # what the bags are for (rosbags writes 'rosbags')
+METADATA = 'metadata.yaml'
 SIDECAR = 'recording.json'
 # Flushed this often; the recorder takes its queues and checks every 0.2 s
 # (recorder_node.POLL_S), so a kill loses at most 0.7 s of messages.
@@ -108,21 +121,75 @@ def free_path(path):
     return candidate
 
 
+def check_compression(storage, compression):
+    """Raise ValueError unless ``compression`` suits ``storage`` (lz4 is for MCAP only)."""
+    if storage not in STORAGES:
+        raise ValueError(f'storage: expected one of {sorted(STORAGES)}, got {storage!r}')
+    if compression not in COMPRESSIONS:
+        raise ValueError(f'compression: expected one of {list(COMPRESSIONS)}, got '
+                         f'{compression!r}')
+    if storage == 'sqlite3' and compression == 'lz4':
+        raise ValueError('compression lz4: sqlite3 bags compress message by message, and '
+                         'rosbag2 does that with zstd only; use compression zstd or none, or '
+                         'storage mcap')
+
+
+def _compressor(compression):
+    if compression == 'lz4':
+        import lz4.frame
+        return lz4.frame.compress
+    try:
+        from compression import zstd
+    except ImportError:
+        from backports import zstd
+    return lambda data: zstd.compress(data, ZSTD_LEVEL)
+
+
+def jazzy_metadata(text):
+    """Return the YAML ``text`` of a bag's information with ``ros_distro`` set to jazzy."""
+    document = yaml.safe_load(text)
+    information = document.get('rosbag2_bagfile_information', document)
+    information['ros_distro'] = ROS_DISTRO
+    return yaml.safe_dump(document, default_flow_style=False)
+
+
+def write_metadata(path, document):
+    """Write ``document`` (``{'rosbag2_bagfile_information': ...}``) as ``path``, atomically."""
+    temporary = path.with_name(path.name + '.tmp')
+    temporary.write_text(yaml.safe_dump(document, default_flow_style=False))
+    os.replace(temporary, path)
+
+
 class BagWriter:
     """Write serialized messages into a new bag directory, flushed once a second."""
 
-    def __init__(self, path, storage='mcap', custom_data=None, flush_s=FLUSH_S):
-        """Create the bag at ``path`` (which must not exist) with ``storage`` mcap | sqlite3."""
-        if storage not in STORAGES:
-            raise ValueError(f'storage: expected one of {sorted(STORAGES)}, got {storage!r}')
+    def __init__(self, path, storage='mcap', custom_data=None, flush_s=FLUSH_S,
+                 compression='none'):
+        """
+        Create the bag at ``path`` (which must not exist) with ``storage`` mcap | sqlite3.
+
+        ``compression``: zstd | lz4 (MCAP chunks; sqlite3: zstd per message) | none.
+        """
+        check_compression(storage, compression)
         self.path = pathlib.Path(path)
         self.storage = storage
+        self.compression = compression
         self.flush_s = float(flush_s)
         self.custom_data = dict(custom_data or {})
         self.custom_data.setdefault('raed_ros.storage', storage)
+        self.custom_data.setdefault('raed_ros.compression', compression)
         self._writer = Writer(self.path, version=Writer.VERSION_LATEST,
                               storage_plugin=STORAGES[storage])
+        if compression != 'none':
+            self._writer.set_compression(
+                CompressionMode.STORAGE if storage == 'mcap' else CompressionMode.MESSAGE,
+                CompressionFormat.ZSTD)
         self._writer.open()
+        if storage == 'mcap' and compression != 'none':
+            # rosbags compresses MCAP chunks with zstd at its default level; this
+            # reaches into its storage object (pinned version, see requirements.txt).
+            self._writer.storage.compression = compression
+            self._writer.storage.compressor = _compressor(compression)
         for key, value in self.custom_data.items():
             self._writer.set_custom_data(key, str(value))
         self._write_sidecar()
@@ -143,11 +210,16 @@ class BagWriter:
             self._writer.set_custom_data(key, str(value))
         self._write_sidecar()
 
-    def add_topic(self, topic, msgtype, offered_qos=()):
-        """Register ``topic`` of ``msgtype`` with the QoS profiles its publishers offer."""
+    def add_topic(self, topic, msgtype, offered_qos=(), msgdef=None):
+        """
+        Register ``topic`` of ``msgtype`` with the QoS profiles its publishers offer.
+
+        ``msgdef``: the message definition to store (default: rosbags' for the type).
+        """
         if topic in self.connections:
             return self.connections[topic]
-        msgdef, rihs01 = message_definition(msgtype)
+        known, rihs01 = message_definition(msgtype)
+        msgdef = msgdef or known
         connection = self._writer.add_connection(topic, msgtype, msgdef=msgdef, rihs01=rihs01,
                                                  serialization_format='cdr',
                                                  offered_qos_profiles=list(offered_qos))
@@ -197,9 +269,28 @@ class BagWriter:
         self._unflushed = 0
 
     def close(self):
-        """Write the summary / index and metadata.yaml; the bag is then complete."""
-        if self._writer.storage is not None:
-            self._writer.close()
+        """
+        Write the summary / index and metadata.yaml; the bag is then complete.
+
+        Every topic added is listed, with 0 messages too, and the metadata
+        says ``ros_distro: jazzy``: rosbags writes its own name there, in
+        metadata.yaml, in the MCAP's copy of it and in the sqlite3 schema row.
+        """
+        storage = self._writer.storage
+        if storage is None:
+            return
+        write_storage = storage.close
+
+        def close_storage(version, metadata):
+            if self.storage == 'sqlite3':
+                storage.cursor.execute('UPDATE schema SET ros_distro = ?', (ROS_DISTRO,))
+            write_storage(version, jazzy_metadata(metadata).strip())
+        storage.close = close_storage
+        self._writer.close()
+        metadata = self.path / METADATA
+        document = yaml.safe_load(metadata.read_text())
+        document['rosbag2_bagfile_information']['ros_distro'] = ROS_DISTRO
+        write_metadata(metadata, document)
 
     def __enter__(self):
         """Return the open writer."""

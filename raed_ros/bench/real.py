@@ -13,7 +13,9 @@ and sim seconds per wall second over the same span (read from /clock). With
 lets it, so the factor is what this machine reaches. The cell runs without
 distraction, and each episode line gives the IoU of the observation with the
 simulator's for the same controller (thresholded at 0.5), so a graph too slow
-for its camera (frames lost) shows.
+for its camera (frames lost) shows. The bridge knows the 640 x 480 calibration's
+camera matrix (``corners_camera_k``), so other sizes and aspects get their corners
+through the intrinsics (``--no-intrinsics``: the preflight refuses another aspect).
 """
 
 import json
@@ -38,6 +40,10 @@ def add_arguments(parser):
     parser.add_argument('--width', type=int, default=640)
     parser.add_argument('--height', type=int, default=480)
     parser.add_argument('--seed', type=int, default=0)
+    parser.add_argument('--no-intrinsics', action='store_true',
+                        help="do not give the bridge the calibration's camera matrix "
+                             '(corners_camera_k): a frame size of another aspect than 640 x 480 '
+                             'then stops it at its preflight')
     parser.add_argument('--timeout', type=float, default=600.0)
 
 
@@ -46,6 +52,11 @@ def _commands(args):
     cell = dict(common, real_time_factor=args.real_time_factor, image_width=args.width,
                 image_height=args.height)
     bridge = dict(common, arm_interface=args.arm_interface, ground_truth='camera')
+    if not args.no_intrinsics:
+        # The bridge's default corners are the stand-in camera's at 640 x 480; its
+        # camera matrix there lets the bridge re-derive them for any other mode.
+        from raed_ros.cell.stand_in_camera import CameraModel
+        bridge['corners_camera_k'] = CameraModel().intrinsics().reshape(-1).tolist()
     return {'live_cell_node': launcher.module_command('live_cell_node')
             + launcher.node_arguments(parameters=cell),
             'episode_bridge_node': launcher.module_command('episode_bridge_node')

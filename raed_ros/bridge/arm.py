@@ -2,13 +2,24 @@
 A controller -> the arm's joint targets at the stage times, checked against the arm's limits.
 
 The controller's joint ``i`` (``joint_1`` .. ``joint_4`` of the episode
-contract) drives the arm joint ``joint_names[i]``. Each stage's angles are
-``pi * (2 c - 1)`` (the simulator's mapping); a stage's target is reached by
-the stage's end: at half time and at the end for the arrangement's two-stage
-controller, at the end for air hockey (the simulator's stage schedule). A
-target outside a joint's limits, or one that needs a joint to turn faster than
-``max_joint_speed`` (rad/s, averaged over its stage) is refused: nothing is
-sent.
+contract) drives the arm joint ``joint_names[i]``. A stage's target is reached
+by the stage's end: at half time and at the end for the arrangement's
+two-stage controller, at the end for air hockey (the simulator's stage schedule).
+
+Two mappings of a controller value ``c`` in [0, 1] to an angle
+(``controller_mapping``):
+
+* ``joint_limits`` (the real-cell mapping, the default): ``lower + c (upper -
+  lower)`` of that joint's own limits, so every controller is feasible on an
+  arm whose joints do not turn a full circle. With limits of +-pi it is the
+  paper's mapping exactly.
+* ``paper``: ``pi (2 c - 1)``, the simulator's; a target outside a joint's
+  limits is refused.
+
+A stage that needs a joint to turn faster than ``max_joint_speed`` (rad/s,
+averaged over its stage) is refused too: nothing is sent. Both refusals depend
+on the controller alone (the first stage starts from the arm's home pose), so
+they are decided before any reset and never change on a re-send.
 """
 
 import dataclasses
@@ -16,6 +27,8 @@ import math
 
 from raed_ros import paper
 from raed_ros.cell.live import stage_points
+
+MAPPINGS = ('joint_limits', 'paper')
 
 
 @dataclasses.dataclass(frozen=True)
@@ -48,14 +61,22 @@ class ArmLimits:
             raise ValueError(f'max_joint_speed: must be > 0, got {self.max_joint_speed}')
 
 
-def plan(scenario, controller, limits, config, start_angles=None):
+def plan(scenario, controller, limits, config, start_angles=None, mapping='joint_limits'):
     """
     Return the stage points [(time_from_start_s, angles)] of a controller, or raise ValueError.
 
     ``start_angles``: where the arm is (home, all 0, when unknown), for the
-    first stage's speed check. The error names the joint, stage and limit.
+    first stage's speed check. ``mapping``: one of :data:`MAPPINGS`. The
+    error names the joint, stage and limit.
     """
+    if mapping not in MAPPINGS:
+        raise ValueError(f'controller_mapping: expected one of {MAPPINGS}, got {mapping!r}')
     points = stage_points(scenario, controller, config)
+    if mapping == 'joint_limits':
+        # stage_points gives pi (2 c - 1); the same c on this joint's own range.
+        points = [(time_s, [low + (high - low) * (angle / paper.JOINT_LIMIT + 1.0) / 2.0
+                            for angle, low, high in zip(angles, limits.lower, limits.upper)])
+                  for time_s, angles in points]
     previous, previous_time = list(start_angles or [0.0] * paper.NUM_JOINTS), 0.0
     for stage, (time_s, angles) in enumerate(points, start=1):
         for name, angle, low, high, before in zip(limits.joint_names, angles, limits.lower,

@@ -86,6 +86,26 @@ class TableView:
         return TableView(self.corners * scale, (width, height), self.object_boxes,
                          self.interest_boxes)
 
+    def for_intrinsics(self, k_calibrated, k_now, width, height):
+        """
+        Return this view for the same camera pose with other intrinsics (another mode).
+
+        A driver mode of another size or aspect (a 16:9 crop of a 4:3 sensor)
+        changes the camera matrix K, not where the table is: a pixel moves by
+        ``K_now K_calibrated^-1``. ``k_*``: 9 numbers, row major (camera_info's k).
+        """
+        k_from = np.asarray(k_calibrated, dtype=np.float64).reshape(3, 3)
+        k_to = np.asarray(k_now, dtype=np.float64).reshape(3, 3)
+        points = np.c_[self.corners, np.ones(4)] @ (k_to @ np.linalg.inv(k_from)).T
+        return TableView(points[:, :2] / points[:, 2:], (width, height), self.object_boxes,
+                         self.interest_boxes)
+
+    def inside(self, width=None, height=None):
+        """Return True when every table corner lies inside the frame (this view's size)."""
+        width, height = (width, height) if width else self.image_size
+        return bool(((self.corners >= -0.5) & (self.corners <= [width - 0.5, height - 0.5]))
+                    .all())
+
     def top_view(self, rgb):
         """Return the frame warped onto the fine table grid, as HSV."""
         fine = SIZE * FINE

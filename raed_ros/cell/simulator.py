@@ -10,6 +10,8 @@ process with no pool.
 import contextlib
 import multiprocessing
 import os
+import signal
+import threading
 import time
 import weakref
 
@@ -234,6 +236,31 @@ class Simulator:
         for i, distraction in enumerate(distractions):
             validate_distraction(self.scenario, distraction, field=f'distractions[{i}]')
         return array, distractions
+
+    def restart_workers(self):
+        """
+        Kill the workers and start fresh ones; the chunks they held never finish.
+
+        For workers that stopped answering (hung, or stopped by SIGSTOP): they
+        get SIGKILL, which a stopped process cannot hold off as it holds off
+        the pool's SIGTERM. The caller submits those chunks again.
+        """
+        if self._pool is None:
+            return
+        old = self._pool
+        for process in list(getattr(old, '_pool', ())):   # the pool's worker processes
+            if process.is_alive():
+                try:
+                    os.kill(process.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+        # A worker killed in the pool's queue lock leaves that lock taken, and the
+        # pool's own terminate() waits on it: shut the old pool down aside.
+        self._finalizer.detach()
+        threading.Thread(target=_shutdown, args=(old,), daemon=True,
+                         name='old simulator pool').start()
+        self._pool = _start_pool(self.workers)
+        self._finalizer = weakref.finalize(self, _shutdown, self._pool)
 
     def close(self):
         """Stop the workers; safe to call twice."""

@@ -26,6 +26,7 @@ COLLECTION_BDS = 'collection/bds'           # sensor_msgs/PointCloud2, aurora (l
 DIAGNOSTICS = 'diagnostics'                 # diagnostic_msgs/DiagnosticArray, aurora (latched)
 EPISODE_STATUS = 'episode_status'           # diagnostic_msgs/DiagnosticArray, bridge -> aurora
 WORK_REQUESTS = 'work_requests'             # diagnostic_msgs/DiagnosticArray, sim -> aurora
+CELL_STATE = 'cell_state'                   # diagnostic_msgs/DiagnosticArray, bridge (latched)
 
 STAMP_RULE = 'episode id e: header.stamp.sec = e // 10**9, header.stamp.nanosec = e % 10**9'
 # What header.stamp holds, per topic:
@@ -69,23 +70,33 @@ CONTRACT = (
           'the distraction verdicts (also "none") of up to 32 episodes, one value each'),
     Topic(OBSERVATION, 'sensor_msgs/Image', (SIMULATOR, BRIDGE), (AURORA,), 'EPISODE',
           STAMP_EPISODE, 'the end-of-episode 40 x 40 observation',
-          subscriber_qos=('SENSOR',)),   # aurora_node's observation_reliability: best_effort
+          # aurora_node takes results into bounded queues (RESULTS), and with
+          # observation_reliability: best_effort with SENSOR.
+          subscriber_qos=('RESULTS', 'SENSOR')),
     Topic(GROUND_TRUTH, 'sensor_msgs/PointCloud2', (SIMULATOR, BRIDGE), (AURORA,), 'EPISODE',
           STAMP_FIRST_EPISODE,
-          'final object positions, moved flags, puck trajectory of the episodes of one chunk'),
+          'final object positions, moved flags, puck trajectory of the episodes of one chunk',
+          subscriber_qos=('RESULTS',)),
     Topic(APPLIED_DISTRACTION, 'diagnostic_msgs/DiagnosticArray', (SIMULATOR,), (AURORA,),
           'EPISODE', STAMP_FIRST_EPISODE,
-          'the distractions the episodes of one chunk actually ran with, one value each'),
+          'the distractions the episodes of one chunk actually ran with, one value each',
+          subscriber_qos=('RESULTS',)),
     Topic(WORK_REQUESTS, 'diagnostic_msgs/DiagnosticArray', (SIMULATOR,), (AURORA,), 'EPISODE',
           STAMP_CLOCK,
           "a simulator's name, commands taken so far and free capacity "
-          "(a heartbeat; commands then carry their simulator's name as frame_id)"),
+          "(a heartbeat; commands then carry their simulator's name as frame_id)",
+          subscriber_qos=('RESULTS',)),
     Topic(COLLECTION_BDS, 'sensor_msgs/PointCloud2', (AURORA,), (VIEWERS,), 'LATCHED',
           STAMP_CLOCK, 'the whole collection in BD space, after each iteration'),
     Topic(DIAGNOSTICS, 'diagnostic_msgs/DiagnosticArray', (AURORA,), (VIEWERS,), 'LATCHED',
           STAMP_CLOCK, 'iteration, collection size, L, metrics'),
     Topic(EPISODE_STATUS, 'diagnostic_msgs/DiagnosticArray', (BRIDGE,), (AURORA,), 'EPISODE',
-          STAMP_EPISODE, 'a failed episode: its id (value `episode`) and the reason'),
+          STAMP_EPISODE, 'a failed episode: its id (value `episode`), the reason, and '
+          '`retry` false when a re-send cannot change it', subscriber_qos=('RESULTS',)),
+    Topic(CELL_STATE, 'diagnostic_msgs/DiagnosticArray', (BRIDGE,), (AURORA, VIEWERS),
+          'LATCHED', STAMP_CLOCK,
+          "the real cell's state (`state`: preflight, idle, waiting_for_reset, running, "
+          'halted, failed), its episode, what the operator should do, episodes held, pace'),
 )
 BY_NAME = {topic.name: topic for topic in CONTRACT}
 

@@ -12,6 +12,12 @@ writes a checkpoint and exits 0; ``resume: true`` continues from it. A stop
 during a training or the metrics' distraction-free re-evaluation abandons the
 iteration (its batch is re-run on resume) rather than finish a training of
 minutes or wait for a simulator that may never answer.
+
+Exit status: 0 done or stopped cleanly; 1 the graph never came up (or a full
+disk); 2 a bad parameter or checkpoint; 3 results off the run's own
+distraction draw; 4 the real cell halted (a persistent fault); 5 every
+simulator was dropped for not finishing episodes. Each stop
+after the start keeps the checkpoint.
 """
 
 
@@ -24,6 +30,8 @@ from sensor_msgs.msg import PointCloud2
 
 # The node name of the publisher of results (the nodes' default name).
 SIMULATOR_NODE = 'simulator_node'
+# The nodes that publish results: simulators, and a real cell's bridge.
+CELL_NODES = (SIMULATOR_NODE, 'episode_bridge_node')
 NODE_PARAMETERS = {
     'out_dir': 'runs/cell',                  # run directory (the files of `raed run`)
     'resume': False,                         # continue from out_dir/checkpoint.pt
@@ -48,6 +56,11 @@ NODE_PARAMETERS = {
     # time (at least lost_floor_s) is lost and its episodes go to the others.
     'lost_floor_s': 5.0,
     'lost_factor': 10.0,
+    # ... one that holds episodes past that deadline max_misses times in a row,
+    # finishing none, is dropped for the run; with every simulator dropped and
+    # none new for no_simulator_timeout_s the run stops (exit 5, checkpoint kept).
+    'max_misses': 3,
+    'no_simulator_timeout_s': 60.0,
     # This run's id, <seed>-<hex tag> (raed cell gives every node of its graph the
     # same one); empty: a fresh one. Every episode id on the wire carries the tag,
     # so another run on the same ROS domain is told apart (raed_ros.run_identity).
@@ -68,7 +81,8 @@ class AuroraNode(Node):
         self.params = runtime.declare_node_parameters(self, NODE_PARAMETERS, 'aurora_node')
         runtime.warn_undeclared(self)
         self.params.update(scenario=self.run.scenario,
-                           trajectory_samples=self.run.cell.trajectory_samples)
+                           trajectory_samples=self.run.cell.trajectory_samples,
+                           batch_size=self.run.aurora.batch_size)
         if not self.params['run_id']:
             self.params['run_id'] = run_identity.new_run_id(self.run.seed)
         self.params['run_tag'] = run_identity.parse_run_id(self.params['run_id'])
@@ -80,6 +94,15 @@ class AuroraNode(Node):
         self.bds = self.create_publisher(PointCloud2, topics.COLLECTION_BDS, qos.LATCHED)
         self.diagnostics = self.create_publisher(DiagnosticArray, topics.DIAGNOSTICS,
                                                  qos.LATCHED)
+        # From here on, what arrives while the run trains or records is taken too.
+        self.client.busy_drain.start()
+
+    def destroy_node(self):
+        """Stop taking messages in the background, then destroy the node."""
+        client = getattr(self, 'client', None)
+        if client is not None:
+            client.busy_drain.stop()
+        return super().destroy_node()
 
     def publish_state(self, search, report, metrics):
         """Publish the collection in BD space and the latest metrics."""
@@ -96,10 +119,10 @@ class AuroraNode(Node):
 
 class PublisherWatch:
     """
-    Warn once about each publisher of a result topic that is not a simulator node.
+    Warn once about each publisher of a result topic that is not a cell node.
 
     Simulators are named ``simulator_node`` or ``simulator_node_<k>`` (``raed
-    cell --simulators N``).
+    cell --simulators N``); a real cell's bridge ``episode_bridge_node``.
 
     Any participant on the domain may publish results, and the first result
     for an episode wins; rclpy does not say which publisher sent a message
@@ -109,15 +132,15 @@ class PublisherWatch:
     README "Security").
     """
 
-    def __init__(self, node, subscriptions, expected=SIMULATOR_NODE):
+    def __init__(self, node, subscriptions, expected=CELL_NODES):
         """Watch the publishers of ``subscriptions`` (their resolved topics)."""
         self.node = node
         self.topics = [subscription.topic_name for subscription in subscriptions]
-        self.expected = expected
+        self.expected = tuple(expected)
         self.reported = set()
 
     def check(self):
-        """Log each publisher not named ``expected`` that was not reported yet."""
+        """Log each publisher not named as one of ``expected`` that was not reported yet."""
         for topic in self.topics:
             for info in self.node.get_publishers_info_by_topic(topic):
                 key = (topic, bytes(info.endpoint_gid))
@@ -125,7 +148,8 @@ class PublisherWatch:
                     continue
                 self.reported.add(key)
                 self.node.get_logger().warning(
-                    f'{topic} has a publisher that is not {self.expected}: '
+                    f'{topic} has a publisher that is not a cell node '
+                    f'({" or ".join(self.expected)}): '
                     f'{info.node_namespace.rstrip("/")}/{info.node_name}; results are taken '
                     'from any publisher on the domain (README "Security")')
 
@@ -185,6 +209,17 @@ def drive(node, recorder, search, stop):
                          'the run before this batch')
             recorder.checkpoint(search)
             return 3
+        except episode_client.NoSimulatorLeft as error:
+            logger.error(f'{error}. The run stops; the checkpoint keeps it before this batch: '
+                         'restart the simulators, then resume (resume: true, raed cell '
+                         '--resume)')
+            recorder.checkpoint(search)
+            return 5
+        except episode_client.CellHalted as error:
+            logger.error(f'{error}. The run stops; the checkpoint keeps it before this batch: '
+                         'fix the cell, then resume (resume: true, raed cell --resume)')
+            recorder.checkpoint(search)
+            return 4
         log_report(logger, report)
         node.publish_state(search, report, recorder.last_metrics)
     return 0

@@ -11,6 +11,7 @@ the distraction node that dies is restarted (``--respawns`` times at most,
 as launch's ``respawn``) and aurora_node re-sends what it held.
 """
 
+import argparse
 import pathlib
 
 from raed_ros import config as config_io
@@ -54,6 +55,12 @@ def add_arguments(parser):
                         help='with --real-stand-in: sim seconds per wall second (0 = max)')
     parser.add_argument('--simulators', type=int, default=1, metavar='N',
                         help='simulator nodes sharing each batch (default 1)')
+    parser.add_argument('--stopped-timeout', type=float, default=launcher.MAIN_STOPPED_S,
+                        metavar='S',
+                        help='a node stopped (SIGSTOP) is named after '
+                             f'{launcher.STOPPED_REPORT_S:g} s; aurora_node stopped for S '
+                             'seconds ends the graph, its checkpoint written (default '
+                             f'{launcher.MAIN_STOPPED_S:g})')
     parser.add_argument('--respawns', type=int, default=DEFAULT_RESPAWNS, metavar='K',
                         help='restart a simulator or the distraction node that dies, at most '
                              f'K times each (default {DEFAULT_RESPAWNS}; 0: a death stops '
@@ -62,7 +69,40 @@ def add_arguments(parser):
                         help='also start recorder_node: the graph topics into OUT/bag')
     parser.add_argument('--record-camera', action='store_true',
                         help='with --real-stand-in --record: also record the camera stream '
-                             '(large: every frame)')
+                             '(episode windows only, see --record-camera-window)')
+    parser.add_argument('--record-compression', choices=('zstd', 'lz4', 'none'),
+                        help='with --record: MCAP chunk compression (default zstd; sqlite3: '
+                             'zstd per message or none)')
+    parser.add_argument('--record-camera-every', type=int, metavar='K',
+                        help='with --record-camera: record every K-th camera frame (default 1)')
+    parser.add_argument('--record-camera-window', action=argparse.BooleanOptionalAction,
+                        help='with --record-camera: only frames received while an episode is '
+                             'open (default on)')
+    parser.add_argument('--record-on-death', choices=('respawn', 'warn'), default='respawn',
+                        help='with --record: a recorder that dies is restarted into the next '
+                             'bag (bag.1 ...; at most --respawns times, then warn) or, warn, '
+                             'the run goes on unrecorded with a warning (default respawn)')
+
+
+def recorder_parameters(args):
+    """Return recorder_node's parameters from the ``--record-*`` flags; ValueError if wrong."""
+    settings = {}
+    camera = {'camera_every': getattr(args, 'record_camera_every', None),
+              'camera_window': getattr(args, 'record_camera_window', None)}
+    compression = getattr(args, 'record_compression', None)
+    if compression is not None:
+        from raed_ros.bag import writer
+        writer.check_compression(getattr(args, 'record', None) or 'mcap', compression)
+        settings['compression'] = compression
+    given = {name: value for name, value in camera.items() if value is not None}
+    if given and not getattr(args, 'record_camera', False):
+        raise ValueError('--record-camera-every / --record-camera-window need --record-camera')
+    if given.get('camera_every', 1) < 1:
+        raise ValueError(f'--record-camera-every {given["camera_every"]}: at least 1')
+    settings.update(given)
+    if settings and not getattr(args, 'record', None):
+        raise ValueError('--record-* options need --record')
+    return settings
 
 
 def node_parameter_names():
@@ -128,7 +168,8 @@ def graph_commands(config_path, out_dir, resume=False, overrides=None, namespace
             else launcher.module_command(program_name)
         parameters = for_node(program_name, overrides)
         parameters.update(extra[name])
-        commands[name] = program + launcher.node_arguments(config_path, parameters, namespace)
+        commands[name] = program + launcher.node_arguments(config_path, parameters, namespace,
+                                                           node=name)
         if name != program_name:
             commands[name] += ['-r', f'__node:={name}']
     return commands
@@ -187,7 +228,7 @@ def stand_in_commands(config_path, out_dir, resume=False, overrides=None, namesp
         parameters.update(extra[name])
         parameters['use_sim_time'] = True
         commands[name] = launcher.module_command(name) + launcher.node_arguments(
-            config_path, parameters, namespace)
+            config_path, parameters, namespace, node=name)
     return commands
 
 
@@ -216,11 +257,17 @@ def main(args):
         print('raed cell: --record-camera is for --real-stand-in (the simulated graph has '
               'no camera stream)')
         return 2
+    try:
+        recorder = recorder_parameters(args)
+    except ValueError as error:
+        print(f'raed cell: {error}')
+        return 2
+    recorder = {RECORDER_NODE: recorder} if recorder else None
     if getattr(args, 'real_stand_in', False):
         try:
             commands = stand_in_commands(config_path, out_dir, args.resume, overrides,
                                          args.namespace, args.arm_interface,
-                                         args.real_time_factor,
+                                         args.real_time_factor, node_parameters=recorder,
                                          record=getattr(args, 'record', None),
                                          record_camera=getattr(args, 'record_camera', False))
         except ValueError as error:
@@ -232,6 +279,7 @@ def main(args):
                                       args.namespace,
                                       distraction_node=not args.no_distraction_node,
                                       record=getattr(args, 'record', None),
+                                      node_parameters=recorder,
                                       simulators=getattr(args, 'simulators', 1),
                                       run_id=run_identity.new_run_id(resolved.seed))
         except ValueError as error:
@@ -240,12 +288,24 @@ def main(args):
     respawns = getattr(args, 'respawns', DEFAULT_RESPAWNS)
     respawn = {name: respawns for name in commands
                if name.startswith(SIMULATOR_NODE) or name == 'distraction_node'}
-    with launcher.ProcessGraph(commands, respawn=respawn) as graph:
+    # An observer never ends the run: a recorder that dies is respawned into the next
+    # bag (bag.1 ...) or, past its respawns or with --record-on-death warn, left out.
+    observers = [RECORDER_NODE] if RECORDER_NODE in commands else []
+    if observers and getattr(args, 'record_on_death', 'respawn') == 'respawn':
+        respawn[RECORDER_NODE] = respawns
+    with launcher.ProcessGraph(commands, respawn=respawn, optional=observers,
+                               main_stopped_s=args.stopped_timeout) as graph:
         graph.hurry = stop.repeated
         status = graph.wait(args.timeout, stop=lambda: bool(stop))
         if status == 130:
             print('raed cell: stopping; aurora_node writes its checkpoint (Ctrl-C again to '
                   'kill now)', flush=True)
+    restarts = respawns - graph.respawns_left.get(RECORDER_NODE, respawns)
+    if observers and (graph.abandoned or restarts):
+        print(f'raed cell: WARNING: recorder_node died during the run ({restarts} respawn(s)'
+              f'{", then stayed down" if graph.abandoned else ""}): messages of that time '
+              f'are not in the bag(s); raed repair-bag {out_dir} makes a cut bag readable',
+              flush=True)
     if status is not None and status < 0:
         # The main node died of a signal: say which, and exit as a shell would.
         print(f'raed cell: {launcher.describe_exit(launcher.MAIN_NODE, status)}', flush=True)

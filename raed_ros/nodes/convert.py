@@ -9,6 +9,14 @@ Decoders raise
 :class:`DecodeError` (a ``ValueError``) with the reason, whatever went wrong
 inside them, so the nodes log it and drop the message; a distraction value
 longer than any this module writes is refused unread.
+
+Serialized messages are measured against their topic's bounds before they are
+decoded (:data:`MAX_OBSERVATION_BYTES`, :func:`max_ground_truth_points`,
+:data:`DIAGNOSTIC_LIMITS`): a 1000 x 1000 image, a cloud of millions of
+points or a DiagnosticArray of 100,000 statuses is refused from its header
+fields and lengths, unread (:mod:`raed_ros.nodes.wire`), at a cost that does
+not grow with its size.
+
 README.md ("Interfaces") describes the same contract for client writers.
 
 Each encoder has a ``*_bytes`` twin returning the serialized message (the
@@ -28,7 +36,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from raed_ros import paper
-from raed_ros.contract import image_layout
+from raed_ros.contract import image_layout, topics
 from raed_ros.nodes import wire
 from sensor_msgs.msg import Image, JointState, PointCloud2, PointField
 
@@ -53,6 +61,43 @@ MAX_DISTRACTION_TEXT = 512
 MAX_DISTRACTION_NUMBER = 1e6
 MAX_EPISODE_TEXT = 24   # an episode id in decimal: 19 digits at most
 _DISTRACTION_FIELDS = ('kind', 'object_index', 'force', 'position', 'velocity')
+
+# --- what one message of each topic may be, checked on its bytes before decoding ------
+# An observation is 40 x 40 pixels of at most 4 bytes (6,400 bytes); 64 KiB
+# leaves room for padded rows and a long frame_id. A larger message is no
+# observation and is refused unread.
+MAX_OBSERVATION_BYTES = 1 << 16
+# A ground-truth cloud holds one chunk: at most this many episodes (the
+# largest chunk a simulator may announce, raed_ros.nodes.work_pool.LIMITS),
+# each with one row per object of interest (at most 2) and one per trajectory
+# sample, 32 bytes a row.
+MAX_CHUNK_EPISODES = 4096
+MAX_OBJECTS = 2
+DEFAULT_TRAJECTORY_SAMPLES = 100   # raed_ros.cell.CellConfig's
+_CLOUD_HEADER_BYTES = 4096         # header, frame_id and field table, generously
+
+
+def max_ground_truth_points(trajectory_samples=None):
+    """Return the most points a ground-truth cloud of a run with ``trajectory_samples`` has."""
+    samples = DEFAULT_TRAJECTORY_SAMPLES if trajectory_samples is None else trajectory_samples
+    return MAX_CHUNK_EPISODES * (MAX_OBJECTS + max(int(samples), 0))
+
+
+MAX_GROUND_TRUTH_POINTS = max_ground_truth_points()
+# DiagnosticArrays, per topic: bytes, statuses, values per status, bytes per
+# string. Verdicts (distractions, ground_truth/distraction): a chunk's
+# episodes, one status or one value each; a long value is left to the
+# distraction decoder, which refuses it unread with its own reason. A work
+# request, a failed episode or a cell state is one status of a few values.
+DIAGNOSTIC_LIMITS = {
+    topics.DISTRACTIONS: wire.DiagnosticLimits(
+        wire.MAX_DIAGNOSTIC_BYTES, MAX_CHUNK_EPISODES, MAX_CHUNK_EPISODES + 8, None),
+    topics.APPLIED_DISTRACTION: wire.DiagnosticLimits(
+        wire.MAX_DIAGNOSTIC_BYTES, MAX_CHUNK_EPISODES, MAX_CHUNK_EPISODES + 8, None),
+    topics.WORK_REQUESTS: wire.DiagnosticLimits(1 << 16, 64, 32, 1024),
+    topics.EPISODE_STATUS: wire.DiagnosticLimits(1 << 16, 64, 32, 4096),
+    topics.CELL_STATE: wire.DiagnosticLimits(1 << 16, 4, 64, 4096),
+}
 
 
 # --- episode id <-> header.stamp ------------------------------------------------
@@ -259,10 +304,33 @@ def observation_to_image_bytes(observation, episode_id, frame_id, encoding='32FC
                       width * _BYTES_PER_PIXEL[encoding], pixels)
 
 
+def _check_image_fields(height, width, encoding, step, size):
+    """Refuse an Image whose fields are not an observation's (as image_layout words it)."""
+    if (height, width) != paper.OBSERVATION_SHAPE:
+        raise DecodeError(f'Image is {height}x{width}, expected '
+                          f'{paper.OBSERVATION_SHAPE[0]}x{paper.OBSERVATION_SHAPE[1]}')
+    if encoding not in OBSERVATION_ENCODINGS:
+        raise DecodeError(f'Image encoding {encoding!r}, expected one of '
+                          f'{OBSERVATION_ENCODINGS}')
+    if step < width * _BYTES_PER_PIXEL[encoding] or size != step * height:
+        raise DecodeError(f'Image step {step} / {size} bytes do not fit '
+                          f'{height}x{width} {encoding}')
+
+
 @wire.decoder
 def image_to_observation(msg):
-    """Decode an observation Image (typed or serialized); return ``(episode_id, (40, 40))``."""
+    """
+    Decode an observation Image (typed or serialized); return ``(episode_id, (40, 40))``.
+
+    Bytes are measured first: over :data:`MAX_OBSERVATION_BYTES`, or a size,
+    encoding or row layout that is not an observation's, and they are
+    refused from the header fields, the pixels unread.
+    """
     if isinstance(msg, (bytes, bytearray, memoryview)):
+        layout = wire.image_layout(msg, MAX_OBSERVATION_BYTES)
+        if layout is not None:
+            _check_image_fields(layout.height, layout.width, layout.encoding, layout.step,
+                                layout.size)
         msg = wire.read_image(msg)
     observation = image_layout.observation(msg.height, msg.width, msg.encoding,
                                            msg.is_bigendian, msg.step, msg.data)
@@ -367,7 +435,7 @@ def message_to_sourced_distractions(msg, distraction_cls):
     ``hardware_id`` ('' when none names itself).
     """
     if isinstance(msg, (bytes, bytearray, memoryview)):
-        msg = wire.read_diagnostic_array(msg)
+        msg = wire.read_diagnostic_array(msg, DIAGNOSTIC_LIMITS[topics.DISTRACTIONS])
     source = next((status.hardware_id for status in msg.status if status.hardware_id), '')
     return str(source)[:256], message_to_distractions(msg, distraction_cls)
 
@@ -386,7 +454,7 @@ def message_to_distractions(msg, distraction_cls):
     the same both times).
     """
     if isinstance(msg, (bytes, bytearray, memoryview)):
-        msg = wire.read_diagnostic_array(msg)
+        msg = wire.read_diagnostic_array(msg, DIAGNOSTIC_LIMITS[topics.DISTRACTIONS])
     if not msg.status:
         raise ValueError('no status in the distraction message')
     verdicts = []
@@ -443,6 +511,26 @@ def message_to_distraction(msg, distraction_cls):
     if len(verdicts) != 1:
         raise ValueError(f'expected one verdict, got {len(verdicts)}')
     return verdicts[0]
+
+
+@wire.decoder
+def diagnostics(msg, limits):
+    """
+    Return the typed DiagnosticArray of ``msg`` (serialized or typed) within ``limits``.
+
+    For a topic whose callback wants the typed message (episode_status,
+    work_requests, cell_state): the bytes are measured first
+    (:func:`raed_ros.nodes.wire.check_diagnostic_array`), and only then
+    decoded by rclpy, so an array of 100,000 statuses costs a size check.
+    """
+    if isinstance(msg, (bytes, bytearray, memoryview)):
+        from rclpy.serialization import deserialize_message
+        return deserialize_message(wire.check_diagnostic_array(msg, limits), DiagnosticArray)
+    if len(msg.status) > limits.statuses or \
+            any(len(status.values) > limits.values for status in msg.status):
+        raise DecodeError(f'DiagnosticArray of {len(msg.status)} statuses beyond '
+                          f'{limits.statuses} statuses of {limits.values} values')
+    return msg
 
 
 def _json(text):
@@ -667,8 +755,24 @@ def cloud_to_ground_truth(msg, ground_truth_cls, distraction=None):
     return episode_id, dataclasses.replace(truth, distraction=distraction)
 
 
+def _check_cloud_fields(fields, is_bigendian, point_step, points, size, max_points):
+    """Return the rows' dtype of a ground-truth cloud's fields, or refuse them."""
+    dtype = _GROUND_TRUTH_LAYOUTS.get(tuple(fields))
+    if dtype is None or is_bigendian or point_step != dtype.itemsize:
+        raise DecodeError('ground truth cloud: fields are not x, y, object, moved '
+                          '[, episode_sec, episode_nanosec]')
+    if not points:
+        raise DecodeError('ground truth cloud: no points')
+    if points > max_points:
+        raise DecodeError(f'ground truth cloud of {points} points refused unread (a chunk has '
+                          f'at most {max_points})')
+    if size != point_step * points:
+        raise DecodeError('ground truth cloud: data size does not match its points')
+    return dtype
+
+
 @wire.decoder
-def cloud_to_ground_truths(msg, ground_truth_cls):
+def cloud_to_ground_truths(msg, ground_truth_cls, max_points=MAX_GROUND_TRUTH_POINTS):
     """
     Decode ground truth (typed or serialized); return ``[(episode_id, GroundTruth)]``.
 
@@ -676,19 +780,20 @@ def cloud_to_ground_truths(msg, ground_truth_cls):
     ``episode_nanosec``; an episode's rows must be contiguous) and one
     episode's (its id in ``header.stamp``). No trajectory rows -> ``trajectory``
     None (object arrangement). ``distraction`` is None: the distraction applied
-    comes from its own message.
+    comes from its own message. A cloud of more than ``max_points``
+    (:func:`max_ground_truth_points` of the run) is no chunk: bytes are
+    refused from their header fields, before the points are read.
     """
     if isinstance(msg, (bytes, bytearray, memoryview)):
+        layout = wire.point_cloud_layout(
+            msg, _CLOUD_HEADER_BYTES + max_points * GROUND_TRUTH_CHUNK_DTYPE.itemsize)
+        if layout is not None:
+            _check_cloud_fields(layout.fields, layout.is_bigendian, layout.point_step,
+                                layout.width * layout.height, layout.size, max_points)
         msg = wire.read_point_cloud(msg)
-    dtype = _GROUND_TRUTH_LAYOUTS.get(tuple((f.name, f.offset, f.datatype, f.count)
-                                            for f in msg.fields))
-    if dtype is None or msg.is_bigendian or msg.point_step != dtype.itemsize:
-        raise ValueError('ground truth cloud: fields are not x, y, object, moved '
-                         '[, episode_sec, episode_nanosec]')
-    if not msg.width * msg.height:
-        raise ValueError('ground truth cloud: no points')
-    if len(msg.data) != msg.point_step * msg.width * msg.height:
-        raise ValueError('ground truth cloud: data size does not match its points')
+    dtype = _check_cloud_fields(((f.name, f.offset, f.datatype, f.count) for f in msg.fields),
+                                msg.is_bigendian, msg.point_step, msg.width * msg.height,
+                                len(msg.data), max_points)
     rows = np.frombuffer(msg.data, dtype=dtype)
     if dtype is GROUND_TRUTH_DTYPE:
         segments = [(stamp_episode(msg.header.stamp), 0, len(rows))]

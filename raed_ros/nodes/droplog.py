@@ -7,23 +7,45 @@ node's work (~0.2 ms a line here: console, log file and ``/rosout``) and
 grow the log without bound, so after ``burst`` lines of one kind within
 ``window_s`` seconds the rest of that window is counted and reported in
 one line when the window ends: ``dropped N more controller target(s) ...``.
+A reason of another sort than those already shown in the window (its text
+without numbers and quoted names: "Image is 39x40" and "Image is 1000x1000"
+are one sort, "duplicate result" another) still gets its line, up to
+``causes`` sorts per kind and window, so one flood does not hide a different
+fault; the lines of a kind per window are at most ``burst + causes``.
+
+Drops are counted per kind, not per publisher: rclpy (these Jazzy wheels)
+gives a taken message's timestamps and sequence numbers but not its
+publisher's gid, so a drop cannot be traced to the node that sent it.
 """
 
+import re
 import time
 
 from raed_ros.nodes import wire
 
 DROP_BURST = 20
 DROP_WINDOW_S = 5.0
+DROP_CAUSES = 16
+# What a reason's sort leaves out: numbers, quoted text, and what follows the start.
+_VARIABLE = re.compile(r"'[^']*'|\"[^\"]*\"|[0-9]+(?:\.[0-9]*)?(?:e[-+]?[0-9]+)?")
+_SORT_CHARS = 48
+
+
+def reason_sort(reason):
+    """Return the sort of a drop ``reason``: its start without numbers and quoted text."""
+    return _VARIABLE.sub('#', reason)[:_SORT_CHARS]
 
 
 class DropLog:
     """Logs dropped messages to ``logger``, at most ``burst`` lines per kind and window."""
 
-    def __init__(self, logger, burst=DROP_BURST, window_s=DROP_WINDOW_S, clock=time.monotonic):
+    def __init__(self, logger, burst=DROP_BURST, window_s=DROP_WINDOW_S, clock=time.monotonic,
+                 causes=DROP_CAUSES):
         """Log to ``logger`` (an rclpy logger); ``clock`` returns seconds."""
         self.logger, self.burst, self.window_s, self.clock = logger, burst, window_s, clock
-        self._windows = {}   # kind -> [window start, lines logged, suppressed, last reason]
+        self.causes = causes
+        # kind -> [window start, lines logged, suppressed, last reason, sorts shown]
+        self._windows = {}
         self._said = set()   # kinds logged with say(), not drops
 
     def drop(self, what, error):
@@ -33,23 +55,33 @@ class DropLog:
     def say(self, what, line):
         """Log (info) a ``line`` of kind ``what``, within the same bound per window."""
         self._said.add(what)
-        self._line(what, line, line, self.logger.info)
+        if self._shown(what, line):
+            # Its own call site: rclpy refuses two severities from one line of code.
+            self.logger.info(line)
 
-    def _line(self, what, line, reason, log=None):
+    def _line(self, what, line, reason):
+        if self._shown(what, reason):
+            self.logger.warning(line)
+
+    def _shown(self, what, reason):
+        """Return True if a line of kind ``what`` is shown now; else count it for the window."""
         now = self.clock()
         self.flush(now)
-        window = self._windows.setdefault(what, [now, 0, 0, ''])
-        if window[1] < self.burst:
+        window = self._windows.setdefault(what, [now, 0, 0, '', set()])
+        sort = reason_sort(reason)
+        if window[1] < self.burst or (sort not in window[4]
+                                      and window[1] < self.burst + self.causes):
             window[1] += 1
-            (log or self.logger.warning)(line)
-        else:
-            window[2] += 1
-            window[3] = reason
+            window[4].add(sort)
+            return True
+        window[2] += 1
+        window[3] = reason
+        return False
 
     def flush(self, now=None):
         """Report the windows that ended; call it now and then (the nodes' loops do)."""
         now = self.clock() if now is None else now
-        for what, (start, _, suppressed, last) in list(self._windows.items()):
+        for what, (start, _, suppressed, last, _) in list(self._windows.items()):
             if now - start >= self.window_s:
                 del self._windows[what]
                 if suppressed and what in self._said:

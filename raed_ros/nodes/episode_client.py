@@ -12,7 +12,15 @@ still missing after ``result_timeout_s`` are sent again (up to
 carries on without it. An episode a real cell reports failed on
 ``episode_status`` (diagnostic_msgs/DiagnosticArray, level ERROR, the id in a
 value ``episode``; see episode_bridge_node) is re-sent at once, within the
-same ``max_resends``.
+same ``max_resends``, unless the cell says ``retry`` false (a refusal that
+depends on the controller alone): that one is told without a result at once.
+
+A real cell's ``cell_state`` (latched) says how many of the episodes it holds
+and at what pace it works: while it holds some, its batch's timeout does not
+run, so an episode queued in the bridge is not sent again just because the
+batch takes longer than planned; once it holds none, what is missing is sent
+again after ``result_timeout_s``. A cell that says ``halted`` ends the batch:
+:class:`CellHalted`, and aurora_node stops the run with its checkpoint.
 
 Without a simulator's extras (``ground_truth: false``, ``clean_metrics:
 false``) only what the cell publishes is waited for: observations (and the
@@ -27,9 +35,13 @@ broadcast (:mod:`raed_ros.nodes.work_pool`): each command goes to one
 simulator by name (its JointState frame_id), as much as each asks for, so N
 simulators share a batch and every episode runs once. A lost simulator's
 episodes are re-sent to the others after its deadline (``lost_factor`` x its
-median chunk time, at least ``lost_floor_s``), not after ``result_timeout_s``;
-with no simulator left the node waits, saying so every ``LONELY_LOG_S``, and
-goes on when one (re)appears. Nothing is given up on while waiting.
+median chunk time or its measured wait, at least ``lost_floor_s``), not after
+``result_timeout_s``; so are the episodes a simulator that still asks for work
+holds past that deadline, and after ``max_misses`` such misses in a row it is
+dropped for the run. With no simulator left the node waits, saying so every
+``LONELY_LOG_S``, and goes on when one (re)appears; when every simulator it
+knew was dropped and none comes within ``no_simulator_timeout_s``,
+:class:`NoSimulatorLeft` ends the run (aurora_node keeps its checkpoint).
 
 Every episode id on the wire carries this run's tag (:mod:`raed_ros.run_identity`):
 results of another run sharing the domain are ignored, and said once per run,
@@ -40,12 +52,13 @@ run is lost, its episodes go to the others).
 
 import collections
 import dataclasses
+import math
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray
 from raed_ros import run_identity
 from raed_ros.contract import topics
-from raed_ros.nodes import convert, droplog, qos, runtime, work_pool
+from raed_ros.nodes import busy_drain, convert, droplog, qos, runtime, work_pool
 from sensor_msgs.msg import Image, JointState, PointCloud2
 
 # Local ids of distraction-free re-evaluations start here (apart from AURORA's).
@@ -56,6 +69,8 @@ CLEAN_EPISODE_IDS = run_identity.CLEAN_EPISODE_IDS
 WORK_REQUEST_WAIT_S = 2.0
 # With episodes to send and no simulator alive, a line this often.
 LONELY_LOG_S = 10.0
+# With every simulator dropped, the run stops after this long without a new one.
+NO_SIMULATOR_TIMEOUT_S = 60.0
 
 
 class _Progress:
@@ -97,6 +112,14 @@ class InconsistentResults(RuntimeError):
     """Too many results disagree with the run's own distraction draw; the run stops."""
 
 
+class NoSimulatorLeft(RuntimeError):
+    """Every simulator was dropped for not finishing its episodes, and none came; the run stops."""
+
+
+class CellHalted(RuntimeError):
+    """The real cell stopped commanding its arm (a persistent fault); the run stops."""
+
+
 class StopRequested(Exception):
     """A stop request arrived while episodes were out; the caller checkpoints and exits."""
 
@@ -117,20 +140,38 @@ class EpisodeClient:
         self.clean_commands = node.create_publisher(JointState, topics.CLEAN_TARGETS,
                                                     qos.EPISODE)
         self._next_clean_id = CLEAN_EPISODE_IDS
-        image_qos = qos.observation_qos(params['observation_reliability'])
+        # Bounded queues (qos.RESULTS), raw bytes measured before they are decoded.
+        batch = params.get('batch_size', 0)
+        image_qos = qos.observation_qos(params['observation_reliability'], batch)
+        self.max_truth_points = convert.max_ground_truth_points(params.get('trajectory_samples'))
         self.images = node.create_subscription(Image, topics.OBSERVATION, self.on_image,
                                                image_qos, raw=True)
         self.truths = node.create_subscription(PointCloud2, topics.GROUND_TRUTH, self.on_truth,
-                                               qos.EPISODE, raw=True)
+                                               qos.inbound(qos.EPISODE, batch), raw=True)
         self.applied = node.create_subscription(DiagnosticArray, topics.APPLIED_DISTRACTION,
-                                                self.on_applied, qos.EPISODE, raw=True)
-        self.status = node.create_subscription(DiagnosticArray, topics.EPISODE_STATUS,
-                                               self.on_status, qos.EPISODE)
+                                                self.on_applied, qos.inbound(qos.EPISODE, batch),
+                                                raw=True)
+        self.status = node.create_subscription(
+            DiagnosticArray, topics.EPISODE_STATUS,
+            self._checked(topics.EPISODE_STATUS, 'episode_status', self.on_status),
+            qos.inbound(qos.EPISODE, batch), raw=True)
         self.work_requests = node.create_subscription(
-            DiagnosticArray, topics.WORK_REQUESTS, self.on_work_request, qos.EPISODE)
+            DiagnosticArray, topics.WORK_REQUESTS,
+            self._checked(topics.WORK_REQUESTS, 'work request', self.on_work_request),
+            qos.inbound(qos.EPISODE, batch), raw=True)
+        self.cell_states = node.create_subscription(
+            DiagnosticArray, topics.CELL_STATE,
+            self._checked(topics.CELL_STATE, 'cell_state', self.on_cell_state), qos.LATCHED,
+            raw=True)
+        self.cell_state = None     # (wall clock, values, message, node) of a real cell
         self.pool = work_pool.WorkPool(params.get('lost_floor_s', 5.0),
-                                       params.get('lost_factor', 10.0))
+                                       params.get('lost_factor', 10.0),
+                                       max_misses=params.get('max_misses', work_pool.MAX_MISSES))
         self.drops = droplog.DropLog(node.get_logger())   # rate-limited, with counts
+        # Takes the queues while the node trains or records (aurora_node starts it).
+        self.busy_drain = busy_drain.BusyDrain(
+            (self.images, self.truths, self.applied, self.status, self.work_requests,
+             self.cell_states), node.get_logger(), self.drops.flush)
         self.pull = False          # True once simulators announce: commands are addressed
         self.losses = []           # (simulator, episodes) lost since the last look
         self.subscriptions = (self.images, self.truths, self.applied)
@@ -206,6 +247,20 @@ class EpisodeClient:
                 (self.distractions, self.with_clean)) if wanted)
         self.failed = {}
 
+    def _checked(self, topic, what, callback):
+        """Return a raw subscription's callback: bytes within ``topic``'s bounds, typed."""
+        limits = convert.DIAGNOSTIC_LIMITS[topic]
+
+        def take(data):
+            try:
+                msg = convert.diagnostics(data, limits)
+            except ValueError as error:
+                self.drops.drop(what, error)
+                return
+            callback(msg)
+        return take
+
+    @busy_drain.exclusive
     def wait_for_graph(self):
         """Wait (bounded by ``graph_wait_s``) until simulator and peers are matched."""
         def matched():
@@ -242,6 +297,7 @@ class EpisodeClient:
                 taken, capacity, chunk_size, chunk_s = work_pool.clamp_request(
                     int(values['taken']), int(values['capacity']),
                     int(values.get('chunk_size', 1)), float(values.get('chunk_s', 0.0)))
+                waiting = work_pool.clamp_waiting(int(values.get('waiting') or 0))
             except (KeyError, ValueError) as error:
                 self.drops.drop('work request', f'{status.name[:64]!r}: {error!r}')
                 continue
@@ -253,7 +309,7 @@ class EpisodeClient:
                 continue
             known = status.name in self.pool.simulators
             self.losses += self.pool.announce(status.name, status.hardware_id, taken, capacity,
-                                              chunk_size, chunk_s)
+                                              chunk_size, chunk_s, waiting)
             if status.name not in self.pool.simulators:
                 self.drops.drop('work request', f'{status.name[:64]!r}: already '
                                 f'{len(self.pool.simulators)} simulators known (the most)')
@@ -310,16 +366,17 @@ class EpisodeClient:
         try:
             episode_id, observation = convert.image_to_observation(msg)
         except ValueError as error:
-            self.node.get_logger().warning(f'dropped observation: {error}')
+            self.drops.drop('observation', error)
             return
         self._keep('observation', self.observations, episode_id, observation)
 
     def on_truth(self, msg):
         """Keep the ground truths of outstanding episodes (a chunk's worth); drop the rest."""
         try:
-            truths = convert.cloud_to_ground_truths(msg, self._ground_truth_cls)
+            truths = convert.cloud_to_ground_truths(msg, self._ground_truth_cls,
+                                                    self.max_truth_points)
         except ValueError as error:
-            self.node.get_logger().warning(f'dropped ground truth: {error}')
+            self.drops.drop('ground truth', error)
             return
         for episode_id, truth in truths:
             self._keep('ground truth', self.ground_truths, episode_id, truth)
@@ -340,7 +397,7 @@ class EpisodeClient:
             source, verdicts = convert.message_to_sourced_distractions(
                 msg, self._distraction_cls)
         except ValueError as error:
-            self.node.get_logger().warning(f'dropped applied distraction: {error}')
+            self.drops.drop('applied distraction', error)
             return
         for episode_id, distraction in verdicts:
             local = self._local(episode_id)
@@ -376,7 +433,7 @@ class EpisodeClient:
                 'simulator runs other settings')
 
     def on_status(self, msg):
-        """Note the episodes a cell reports failed (re-sent by :meth:`evaluate`)."""
+        """Note the episodes a cell reports failed (re-sent by :meth:`evaluate`, or given up)."""
         for status in msg.status:
             if status.level != status.ERROR:
                 continue
@@ -384,12 +441,53 @@ class EpisodeClient:
             try:
                 episode_id = int(values.get('episode', ''))
             except ValueError:
-                self.node.get_logger().warning(f'dropped episode_status without an episode id: '
-                                               f'{status.message!r}')
+                self.drops.drop('episode_status', f'no episode id: {status.message[:200]!r}')
                 continue
             episode_id = self._local(episode_id)
-            if episode_id in self.outstanding and episode_id not in self.completed:
+            if episode_id not in self.outstanding or episode_id in self.completed:
+                continue
+            if values.get('retry') == 'false':
+                if episode_id not in self.gave_up:
+                    self.gave_up.add(episode_id)
+                    self.drops.say(f'final {status.message.split(":")[0]}',
+                                   f'episode {episode_id}: {status.message[:300]}; the cell '
+                                   'cannot run it: telling AURORA without it')
+            else:
                 self.failed[episode_id] = status.message
+
+    def on_cell_state(self, msg):
+        """Keep a real cell's latest state (held episodes, pace, halted)."""
+        for status in msg.status[:1]:
+            values = {kv.key: kv.value for kv in status.values}
+            self.cell_state = (time.monotonic(), values, status.message, status.hardware_id)
+
+    def cell_holds_work(self):
+        """Return True while a real cell says, recently, that it holds episodes."""
+        if self.cell_state is None:
+            return False
+        received, values, _, _ = self.cell_state
+        try:
+            period = float(values.get('period_s') or 2.0)
+            held = int(values.get('held') or 0)
+        except ValueError:
+            return False
+        return held > 0 and time.monotonic() - received <= 3.0 * period + 1.0
+
+    def _cell_holders(self):
+        """Return who holds a broadcast batch's missing episodes, for the progress line."""
+        missing = len(self.outstanding) - len(self.completed) - len(self.gave_up)
+        if self.cell_state is None:
+            return f'{missing} episode(s) from whoever runs them (no cell_state heard)'
+        received, values, message, name = self.cell_state
+        return (f'{missing} episode(s) from {name or "the cell"} ({values.get("state")}, '
+                f'holds {values.get("held")}; {message}; said {time.monotonic() - received:.0f} '
+                's ago)')
+
+    def check_cell(self):
+        """Raise :class:`CellHalted` when the real cell said it halted."""
+        if self.cell_state is not None and self.cell_state[1].get('state') == 'halted':
+            _, _, message, name = self.cell_state
+            raise CellHalted(f'{name or "the cell"} halted: {message}')
 
     def _keep(self, what, received, wire_id, value):
         """Store one result (by its wire id) unless it is another run's (counted, said once)."""
@@ -409,7 +507,7 @@ class EpisodeClient:
                 self.completed.add(episode_id)
                 self.pool.finished(episode_id)
             return
-        self.node.get_logger().warning(f'dropped {what}: {reason}')
+        self.drops.drop(what, reason)
 
     def _has_result(self, episode_id):
         return all(episode_id in received for received in self.required)
@@ -419,6 +517,7 @@ class EpisodeClient:
         # not scanned: this runs after every spin slice of a batch.
         return len(self.completed) + len(self.gave_up - self.completed) >= len(self.outstanding)
 
+    @busy_drain.exclusive
     def evaluate(self, episode_ids, controllers, clean=False):
         """
         Run the episodes through the graph; return ``(ids, observations, truths)``.
@@ -455,6 +554,7 @@ class EpisodeClient:
         logger = self.node.get_logger()
         queue = list(episode_ids)
         lonely = [time.monotonic()]
+        abandoned = [time.monotonic()]    # since when every simulator known is dropped
         shares = collections.Counter()    # episodes handed to each simulator (node name)
 
         def send(episode_id, simulator):
@@ -472,24 +572,55 @@ class EpisodeClient:
                                f'deadline {self.pool.deadline(simulator):.1f} s): re-sending '
                                f'its {len(episodes)} outstanding episode(s)')
                 queue[:0] = [e for e in episodes if e not in queue]
-            for simulator, episodes in self.pool.overdue():
+            for simulator, episodes, dropped in self.pool.overdue():
+                episodes = [e for e in episodes if e in controllers and not self._has_result(e)]
+                deadline = self.pool.deadline(simulator)
+                if dropped:
+                    logger.warning(
+                        f'simulator {simulator.identity} dropped for the run: it held episodes '
+                        f'past its deadline ({deadline:.1f} s) {simulator.misses} times in a '
+                        f'row without finishing any; its {len(episodes)} episode(s) go to the '
+                        'others')
+                    queue[:0] = [e for e in episodes if e not in queue]
+                    continue
+                others = [s for s in self.pool.live() if s is not simulator and s.credit()]
+                why = (f'it waits for {simulator.waiting} distraction verdict(s)'
+                       if simulator.waiting else
+                       f'miss {simulator.misses} of {self.pool.max_misses}')
                 logger.info(f'{len(episodes)} episode(s) out at {simulator.identity} for over '
-                            f'{self.pool.deadline(simulator):.1f} s: sending them again')
-                for episode_id in episodes:
-                    send(episode_id, simulator)
-                    self.pool.sent(simulator, episode_id)
+                            f'{deadline:.1f} s ({why}): sending them '
+                            + ('to whoever has room' if others else 'to it again'))
+                if others:
+                    queue[:0] = [e for e in episodes if e not in queue]
+                else:
+                    # Nobody else has room: the copies go to it (it ignores a copy of
+                    # what it holds; the distraction node answers them).
+                    for episode_id in episodes:
+                        send(episode_id, simulator)
+                        self.pool.sent(simulator, episode_id)
             for episode_id, simulator in self.pool.assign(queue):
                 send(episode_id, simulator)
                 shares[simulator.node] += 1
             now = time.monotonic()
-            if queue and not self.pool.live():
+            if not self.pool.live() and not self._settled():
                 if now - lonely[0] >= LONELY_LOG_S:
                     lonely[0] = now
-                    logger.warning(f'no simulator left: waiting for one, {len(queue)} '
+                    dropped = [s.identity for s in self.pool.simulators.values() if s.dropped]
+                    said = f' ({", ".join(dropped)} dropped)' if dropped else ''
+                    logger.warning(f'no simulator left{said}: waiting for one, {len(queue)} '
                                    f'episode(s) to send, {len(self.completed)} of '
                                    f'{len(episode_ids)} done (state kept)')
+                if self.pool.all_dropped():
+                    limit = self.params.get('no_simulator_timeout_s', NO_SIMULATOR_TIMEOUT_S)
+                    if now - abandoned[0] > limit:
+                        raise NoSimulatorLeft(
+                            'every simulator was dropped for not finishing episodes ('
+                            + ', '.join(sorted(self.pool.simulators)) + f') and none came in '
+                            f'{limit:g} s')
+                else:
+                    abandoned[0] = now
             else:
-                lonely[0] = now
+                lonely[0] = abandoned[0] = now
             progress.update(len(self.completed), lambda: self._holders(queue))
             self.drops.flush()
             return self._settled()
@@ -520,12 +651,21 @@ class EpisodeClient:
                 sends[episode_id] += 1
             self.node.get_logger().debug(f'sent {len(todo)} targets')
 
+            deadline = [time.monotonic() + timeout]
+
             def finished():
+                self.drops.flush()
+                self.check_cell()
                 self._resend_failed(publisher, controllers, sends)
-                progress.update(len(self.completed))
-                return self._settled()
-            if runtime.spin_until(self.executor, finished, stop, timeout,
-                                  self.subscriptions) or stop:
+                progress.update(len(self.completed), self._cell_holders)
+                if self.cell_holds_work():
+                    # The cell works through what it holds: wait on its pace.
+                    deadline[0] = max(deadline[0],
+                                      time.monotonic() + self.params['result_timeout_s'])
+                return self._settled() or time.monotonic() > deadline[0]
+            subscriptions = self.subscriptions + (self.status, self.cell_states)
+            if runtime.spin_until(self.executor, finished, stop, math.inf,
+                                  subscriptions) and self._settled() or stop:
                 break
             todo = [(e, c) for e, c in todo if not self._has_result(e) and e not in self.gave_up]
             self.node.get_logger().warning(

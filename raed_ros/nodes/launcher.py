@@ -62,6 +62,13 @@ PEER_NICENESS = 10
 READY_MARK = 'graph ready'
 # How often wait() looks at the peers and the stop request.
 WAIT_POLL_S = 0.1
+# A node stopped (SIGSTOP, a debugger, ^Z) this long is reported by name ...
+STOPPED_REPORT_S = 10.0
+# ... and a stopped main node ends the graph after this long (it is continued
+# and asked to stop, so it writes its checkpoint): a frozen run never hangs the cell.
+MAIN_STOPPED_S = 120.0
+# Process states in /proc/<pid>/stat that mean "stopped".
+STOPPED_STATES = ('T', 't')
 
 
 def module_command(node):
@@ -69,17 +76,26 @@ def module_command(node):
     return [sys.executable, '-m', f'raed_ros.nodes.{node}']
 
 
-def node_arguments(config_path=None, parameters=None, namespace=None):
-    """Return the ``--ros-args`` part of a node's command line."""
+def node_arguments(config_path=None, parameters=None, namespace=None, node=None):
+    """
+    Return the ``--ros-args`` part of a node's command line.
+
+    ``parameters`` (the command line's settings) win over every section of
+    the params file: ROS gives a file's ``node_name:`` section precedence over
+    a plain ``-p name:=value``, so with the node's name known (``node``, and
+    no namespace, under which such a section does not apply) each is
+    written ``-p node:name:=value``.
+    """
     arguments = ['--ros-args']
     if config_path:
         arguments += ['--params-file', str(config_path)]
+    prefix = f'{node}:' if node and not namespace else ''
     for name, value in (parameters or {}).items():
         if isinstance(value, bool):
             value = 'true' if value else 'false'
         elif isinstance(value, str):
             value = parameter_string(value)
-        arguments += ['-p', f'{name}:={value}']
+        arguments += ['-p', f'{prefix}{name}:={value}']
     if namespace:
         arguments += ['-r', f'__ns:={namespace}']
     return arguments
@@ -154,6 +170,15 @@ def descendants(pid):
     return found
 
 
+def process_state(pid):
+    """Return the state letter of ``pid`` (R, S, D, T stopped, t traced, Z ...), None if gone."""
+    try:
+        with open(f'/proc/{pid}/stat') as stream:
+            return stream.read().rpartition(')')[2].split()[0]
+    except (OSError, IndexError):
+        return None
+
+
 def process_cpu_seconds(pid):
     """Return the CPU seconds (user + system) of ``pid`` alone, or None once it is gone (Linux)."""
     try:
@@ -174,12 +199,16 @@ class ProcessGraph:
     """A set of node processes that start together and always stop together."""
 
     def __init__(self, commands, env=None, sink=None, main=MAIN_NODE,
-                 peer_niceness=None, respawn=None):
+                 peer_niceness=None, respawn=None, optional=(), main_stopped_s=MAIN_STOPPED_S):
         """
         ``commands`` maps node name -> argv; ``sink(line)`` receives their output.
 
         ``respawn`` maps a peer's name -> how many times it is restarted when
-        it dies (as launch's ``respawn``); past that, its death stops the graph.
+        it dies (as launch's ``respawn``); past that, its death stops the graph,
+        unless it is ``optional`` (an observer, the recorder): then the graph goes
+        on without it, with a warning. A node stopped (SIGSTOP) for
+        ``STOPPED_REPORT_S`` is reported by name; the main node stopped for
+        ``main_stopped_s`` ends the graph.
         """
         self.commands = dict(commands)
         self.env = child_environment(env)
@@ -190,8 +219,13 @@ class ProcessGraph:
         self.processes = {}
         self._threads = []
         self.respawns_left = dict(respawn or {})
+        self.optional = set(optional)
+        self.abandoned = set()   # optional peers that died and stay dead
         self.stopping = False
         self.ready = False       # the main node reported ready: peers run at our priority
+        self.main_stopped_s = main_stopped_s
+        self.stopped_since = {}  # node -> when it was first seen stopped
+        self.reported = set()    # nodes reported stopped (and not resumed since)
 
     def start(self):
         """Start every node (the main node last, so its peers are up first)."""
@@ -274,17 +308,51 @@ class ProcessGraph:
             except subprocess.TimeoutExpired:
                 pass
             for name, process in self.processes.items():
-                if name != self.main and process.poll() is not None:
+                if name != self.main and name not in self.abandoned \
+                        and process.poll() is not None:
                     if self._respawn(name):
+                        continue
+                    if name in self.optional:
+                        self.abandoned.add(name)
+                        self.sink(f'[raed cell] WARNING: {describe_exit(name, process.returncode)}'
+                                  '; the run goes on WITHOUT it')
                         continue
                     self.sink(f'[raed cell] {describe_exit(name, process.returncode)}; '
                               'stopping the graph')
                     return 1
+            if self._watch_stopped():
+                return 1
             if stop is not None and stop():
                 return 130
             if deadline is not None and time.monotonic() > deadline:
                 self.sink(f'[raed cell] timed out after {timeout_s} s; stopping the graph')
                 return 124
+
+    def _watch_stopped(self):
+        """Report nodes stopped by a signal; return True when the main node stopped too long."""
+        now = time.monotonic()
+        for name, process in self.processes.items():
+            if process.poll() is not None:
+                continue
+            if process_state(process.pid) in STOPPED_STATES:
+                since = self.stopped_since.setdefault(name, now)
+                if now - since >= STOPPED_REPORT_S and name not in self.reported:
+                    self.reported.add(name)
+                    what = ('the run waits for it' if name == self.main else
+                            'its work goes to the others once it is judged lost')
+                    self.sink(f'[raed cell] WARNING: {name} (pid {process.pid}) has been '
+                              f'stopped (SIGSTOP?) for {now - since:.0f} s: {what}')
+                if name == self.main and now - since >= self.main_stopped_s:
+                    self.sink(f'[raed cell] {name} stopped for {now - since:.0f} s: ending the '
+                              'graph (it is continued and asked to stop: it writes its '
+                              'checkpoint)')
+                    return True
+            elif name in self.stopped_since:
+                del self.stopped_since[name]
+                if name in self.reported:
+                    self.reported.discard(name)
+                    self.sink(f'[raed cell] {name} runs again')
+        return False
 
     def stop(self, hurry=None):
         """
@@ -306,6 +374,9 @@ class ProcessGraph:
             for process in alive:
                 try:
                     process.send_signal(signum)
+                    if process_state(process.pid) in STOPPED_STATES:
+                        # A stopped process acts on no signal but SIGKILL until continued.
+                        os.killpg(process.pid, signal.SIGCONT)
                 except ProcessLookupError:
                     pass
             deadline = time.monotonic() + grace

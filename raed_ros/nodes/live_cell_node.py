@@ -10,7 +10,10 @@ speaks only the standard topics of real hardware drivers:
   std_msgs/Float64MultiArray), and publishes ``joint_states``;
 * publishes a camera stream, ``image`` (rgb8, ``fps`` frames per second of sim
   time, sensor-data QoS) and ``camera_info``, from a perspective camera above
-  the table (:mod:`raed_ros.cell.stand_in_camera`);
+  the table (:mod:`raed_ros.cell.stand_in_camera`); as a lab's camera, in
+  another encoding (``camera_encoding``: YUV 4:2:2, Bayer, BGR, mono, ...) and
+  with, or instead of, ``image/compressed`` (``camera_compressed``: jpeg | png,
+  sensor_msgs/CompressedImage as image_transport's compressed plugin sends it);
 * serves ``reset_scene`` (std_srvs/Trigger: arm home, objects back at their
   start, a new distraction drawn by the world itself with the run's
   ``stochasticity`` and ``seed``);
@@ -30,7 +33,7 @@ from raed_ros.nodes import runtime, wire
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import CameraInfo, Image, JointState
+from sensor_msgs.msg import CameraInfo, CompressedImage, Image, JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
@@ -44,12 +47,17 @@ NODE_PARAMETERS = {
     'camera_look_at': [2.5, 2.4, 0.0],
     'camera_fov_deg': 60.0,
     'camera_frame': 'camera',
+    'camera_encoding': 'rgb8',        # of `image`: any raed_ros.bridge.frames.ENCODINGS name
+    'camera_compressed': '',          # '' | jpeg | png: also publish image/compressed
+    'camera_raw': True,               # false: image/compressed only
     'joint_names': ['joint_1', 'joint_2', 'joint_3', 'joint_4'],
     'trajectory_controller': 'joint_trajectory_controller',
     'position_controller': 'forward_position_controller',
     'joint_state_hz': 50.0,           # of sim time
     'clock_hz': 100.0,                # /clock messages per sim second
 }
+# The achieved real-time factor is checked this often (wall seconds).
+PACE_REPORT_S = 30.0
 # When behind the pace, take commands at least every this many physics steps.
 SPIN_EVERY_STEPS = 4
 
@@ -89,13 +97,18 @@ class LiveCellNode(Node):
             position=tuple(float(v) for v in p['camera_position']),
             look_at=tuple(float(v) for v in p['camera_look_at']), fov_deg=p['camera_fov_deg'])
         self.camera.table_corners()      # a camera that cannot see the table fails here
+        self._check_camera_encoding()
         self._render = stand_in_camera.render
         self.cell = live.LiveCell(self.run.scenario, self.run.cell, self.run.stochasticity,
                                   self.run.seed, self.run.distraction_kind or None)
         self.hz = self.run.cell.hz
         self.frames = self.joint_ticks = self.clock_ticks = 0
         self.clock = self.create_publisher(Clock, '/clock', QoSProfile(depth=1))
-        self.images = self.create_publisher(Image, 'image', qos_profile_sensor_data)
+        self.images = self.create_publisher(Image, 'image', qos_profile_sensor_data) \
+            if p['camera_raw'] else None
+        self.compressed = self.create_publisher(CompressedImage, 'image/compressed',
+                                                qos_profile_sensor_data) \
+            if p['camera_compressed'] else None
         self.infos = self.create_publisher(CameraInfo, 'camera_info', qos_profile_sensor_data)
         self.joints = self.create_publisher(JointState, 'joint_states', QoSProfile(depth=10))
         self.create_subscription(JointTrajectory, f'{p["trajectory_controller"]}/joint_trajectory',
@@ -106,8 +119,39 @@ class LiveCellNode(Node):
         self.info = self._camera_info()
         self.get_logger().info(
             f'{self.run.scenario}: stochasticity {self.run.stochasticity}, seed '
-            f'{self.run.seed}; camera {self.camera.width} x {self.camera.height} at '
-            f'{p["fps"]} fps; real-time factor {p["real_time_factor"] or "max"}')
+            f'{self.run.seed}; camera {self.camera.width} x {self.camera.height} '
+            f'{self._streams()} at {p["fps"]} fps; real-time factor '
+            f'{p["real_time_factor"] or "max"}')
+
+    def _check_camera_encoding(self):
+        """Refuse a camera encoding or compression this camera cannot send, naming it."""
+        import numpy as np
+        from raed_ros.bridge import frames
+        p = self.params
+        encoding, compressed = p['camera_encoding'], p['camera_compressed']
+        if encoding not in frames.ENCODINGS:
+            raise ValueError(f'camera_encoding: expected one of {", ".join(frames.ENCODINGS)}, '
+                             f'got {encoding!r}')
+        if encoding in frames.YUV422 and self.camera.width % 2:
+            raise ValueError(f'camera_encoding {encoding}: YUV 4:2:2 needs an even '
+                             f'image_width, got {self.camera.width}')
+        if compressed not in ('', 'jpeg', 'png'):
+            raise ValueError(f"camera_compressed: expected '', jpeg or png, got {compressed!r}")
+        if not compressed and not p['camera_raw']:
+            raise ValueError('camera_raw: false needs camera_compressed (jpeg | png): the '
+                             'camera would publish nothing')
+        if compressed:
+            try:
+                frames.to_compressed(np.zeros((2, 2, 3), np.uint8), encoding, compressed)
+            except ValueError as error:
+                raise ValueError(f'camera_compressed {compressed}: {error}') from None
+
+    def _streams(self):
+        p = self.params
+        raw = [f'image ({p["camera_encoding"]})'] if p['camera_raw'] else []
+        packed = [f'image/compressed ({p["camera_compressed"]})'] if p['camera_compressed'] \
+            else []
+        return ' and '.join(raw + packed)
 
     def _camera_info(self):
         info = CameraInfo()
@@ -187,15 +231,41 @@ class LiveCellNode(Node):
         return Header(stamp=sim_stamp(steps, self.hz), frame_id=frame_id)
 
     def publish_frame(self, steps):
-        """Render the scene and publish it (rgb8, serialized) with its camera_info."""
+        """Render the scene and publish it (``camera_encoding``, serialized; compressed too)."""
+        from raed_ros.bridge import frames
         links, objects = self.cell.scene()
         rgb = self._render(self.camera, links, objects, self.cell.spec.n_objects)
         stamp = sim_stamp(steps, self.hz)
         width, height = self.camera.width, self.camera.height
-        self.images.publish(wire.image((stamp.sec, stamp.nanosec), self.params['camera_frame'],
-                                       height, width, 'rgb8', 0, 3 * width, rgb.tobytes()))
+        p = self.params
+        if self.images is not None:
+            data, step = frames.from_rgb(rgb, p['camera_encoding'])
+            self.images.publish(wire.image((stamp.sec, stamp.nanosec), p['camera_frame'],
+                                           height, width, p['camera_encoding'], 0, step, data))
+        if self.compressed is not None:
+            message = CompressedImage(header=self._header(steps, p['camera_frame']))
+            message.format, message.data = frames.to_compressed(rgb, p['camera_encoding'],
+                                                                p['camera_compressed'])
+            self.compressed.publish(message)
         self.info.header.stamp = stamp
         self.infos.publish(self.info)
+
+
+def pace_line(asked, sim_s, wall_s):
+    """
+    Return a warning when the cell ran below the asked real-time factor, else None.
+
+    ``sim_s`` simulated seconds passed in ``wall_s`` wall seconds; below 90%
+    of ``asked`` (0: as fast as possible, never warned) the line says both.
+    """
+    if asked <= 0 or wall_s <= 0:
+        return None
+    achieved = sim_s / wall_s
+    if achieved >= 0.9 * asked:
+        return None
+    return (f'real_time_factor {asked:g} asked, {achieved:.2f} achieved over the last '
+            f'{wall_s:.0f} s: the machine cannot step, render and publish faster (fewer fps '
+            'or a smaller image helps)')
 
 
 def serve(node, executor, stop):
@@ -203,8 +273,15 @@ def serve(node, executor, stop):
     rtf = node.params['real_time_factor']
     dt = 1.0 / node.hz
     wall_start, sim_start = time.monotonic(), node.cell.steps
+    report_wall, report_steps = wall_start, sim_start
     while not stop:
         node.step()
+        now = time.monotonic()
+        if now - report_wall >= PACE_REPORT_S:
+            line = pace_line(rtf, (node.cell.steps - report_steps) * dt, now - report_wall)
+            if line:
+                node.get_logger().warning(line)
+            report_wall, report_steps = now, node.cell.steps
         spun = False
         if rtf > 0:
             due = wall_start + (node.cell.steps - sim_start) * dt / rtf

@@ -79,6 +79,9 @@ RUN_CONFIG = {
                                       'min(N, N_target) members (beyond the paper)',
     'aurora.container_update_period': 'also rebuild an oversized collection every this '
                                       'many iterations; 0: only at trainings',
+    'aurora.oracle_no_move_bd': 'A DIAGNOSTIC, not a method: members whose episode moved no '
+                                'object of interest (ground truth) share one BD, as the '
+                                "AE's identical images do",
     'aurora.checkpoint_every': 'write a checkpoint every this many iterations',
     'aurora.metrics_every': 'compute the metrics (a distraction-free re-evaluation) every '
                             'this many iterations',
@@ -97,6 +100,8 @@ SIMULATOR_NODE = {
     'table_frame': TABLE_FRAME,
     'observation_encoding': OBSERVATION_ENCODING,
     'workers': 'Simulator worker processes; 0: one per core',
+    'worker_stall_s': 'a chunk running longer than this restarts the workers (it runs '
+                      'again); 0: max(10 s, 5 x the median chunk time), 120 s at first',
     'chunk_size': 'ready episodes (target and verdict in) run in chunks of this many; each '
                   "chunk's results are published when it finishes",
     'distraction_wait_s': 'look this long for a distraction node before taking commands',
@@ -133,6 +138,10 @@ AURORA_NODE = {
     'lost_floor_s': 'a simulator that pulls work and is silent for lost_factor x its median '
                     'chunk time, and at least this, is lost; its episodes go to the others',
     'lost_factor': 'see lost_floor_s',
+    'max_misses': 'a simulator that holds episodes past its deadline this many times in a row, '
+                  'finishing none, is dropped for the run; its episodes go to the others',
+    'no_simulator_timeout_s': 'with every simulator dropped, the run stops (exit status 5, '
+                              'checkpoint kept) when none new comes within this',
     'run_id': "this run's id, <seed>-<hex tag> (raed cell gives every node of its graph the "
               'same one); empty: a fresh one',
     'check_distractions': "check every applied distraction against this run's own draw; a "
@@ -143,9 +152,15 @@ RECORDER_NODE = {
     'out_dir': 'the bag goes to out_dir/bag (bag.1, ... when one exists)',
     'bag_path': 'record exactly here instead (empty: under out_dir)',
     'storage': 'bag storage: mcap | sqlite3',
+    'compression': 'zstd | lz4 (MCAP chunks; sqlite3: zstd message by message, lz4 '
+                   'refused) | none',
     'topics': "the topics to record (relative names); default: the graph's topics",
     'camera_topic': "also record a real cell's camera stream (sensor_msgs/Image, sensor "
                     'QoS); empty: none',
+    'camera_every': 'of the camera frames (inside the episode windows with camera_window), '
+                    'record every k-th',
+    'camera_window': 'record only camera frames received while an episode is open: after '
+                     'its controller_targets command, before its observation',
     'flush_s': 'flush the bag this often (seconds)',
     'match_wait_s': 'wait this long for publishers on the other topics before subscribing '
                     'to controller_targets',
@@ -162,16 +177,34 @@ EPISODE_BRIDGE_NODE = {
     'arm_interface': 'joint_trajectory | forward_position',
     'controller': "the arm's ros2_control controller; empty: the interface's default",
     'joint_names': JOINT_NAMES,
-    'joint_lower': 'lower joint limits (rad); targets outside are refused',
-    'joint_upper': 'upper joint limits (rad); targets outside are refused',
-    'max_joint_speed': 'targets faster than this (rad/s, averaged over a stage) are refused',
+    'joint_lower': 'lower joint limits (rad); controller_mapping joint_limits maps a '
+                   'controller value of 0 here, paper refuses targets below',
+    'joint_upper': 'upper joint limits (rad); controller_mapping joint_limits maps a '
+                   'controller value of 1 here, paper refuses targets above',
+    'controller_mapping': 'joint_limits (the real-cell mapping: c in [0, 1] onto each '
+                          "joint's [lower, upper]) | paper (pi (2 c - 1), the simulator's)",
+    'controller_joints': "every joint of the arm's controller, in its order; empty: "
+                         'joint_names',
+    'held_positions': 'positions (rad) of the controller joints not in joint_names, in '
+                      'controller order',
+    'max_joint_speed': 'targets faster than this (rad/s, averaged over a stage) are refused; '
+                       'forward_position steps never exceed it',
+    'command_rate_hz': 'forward_position: commands streamed per second along each stage',
+    'trajectory_start': 'receipt (header stamp 0: the controller starts on receipt) | '
+                        'stamped (now + start_lead_s)',
     'arm_timeout_s': 'the arm must start moving within this (wall clock)',
     'motion_tolerance': 'this much joint motion (rad) counts as moving',
-    'start_lead_s': 'the trajectory starts this long after now (ROS clock)',
+    'start_lead_s': 'trajectory_start stamped: the trajectory starts this long after now '
+                    '(ROS clock)',
     'camera_timeout_s': 'no camera frame for this long fails the episode',
+    'image_transport': 'raw (sensor_msgs/Image on image) | compressed (CompressedImage on '
+                       "image/compressed, jpeg or png as image_transport's plugin sends it)",
     'table_corners_px': 'pixels of the table corners (0, 0), (5, 0), (5, 5), (0, 5) as x, y '
                         "pairs (raed calibrate); all 0: the stand-in camera's",
     'corners_image_size': 'the image size [width, height] the corners were taken in',
+    'corners_camera_k': "camera_info's k (9 numbers) when the corners were taken: frames of "
+                        'another mode get corners re-derived through it; empty: only a '
+                        'resize of the same aspect is followed',
     'object_hsv': "HSV boxes (6 numbers each, OpenCV's scale) of every object; empty: the "
                   "stand-in's colours",
     'interest_hsv': 'HSV boxes of the objects of interest, one per object; empty: the '
@@ -182,6 +215,13 @@ EPISODE_BRIDGE_NODE = {
     'camera_frame': CAMERA_FRAME,
     'table_frame': TABLE_FRAME,
     'observation_encoding': OBSERVATION_ENCODING,
+    'preflight': 'check arm, camera, calibration and limits before the first arm command; a '
+                 'failure exits with status 2 naming the parameter to fix',
+    'preflight_timeout_s': "from the first command, wait this long for the arm's controller, "
+                           'camera_info and a frame',
+    'max_consecutive_failures': 'this many failed episodes in a row with the same cause halt '
+                                'the cell (no more arm commands, the run ends); 0: never',
+    'state_period_s': 'cell_state is published at least this often',
 }
 
 LIVE_CELL_NODE = {
@@ -194,6 +234,14 @@ LIVE_CELL_NODE = {
     'camera_look_at': 'the point [x, y, z] the camera looks at (table units)',
     'camera_fov_deg': 'camera field of view (degrees)',
     'camera_frame': 'frame_id of the camera images',
+    'camera_encoding': 'encoding of the image topic, as a lab camera sends it: a name of '
+                       'raed_ros.bridge.frames.ENCODINGS (rgb8, bgr8, rgb16, mono8, 32FC1, '
+                       'yuv422, yuyv, bayer_rggb8, bayer_grbg16, ...)',
+    'camera_compressed': "'' | jpeg | png: also publish sensor_msgs/CompressedImage on "
+                         "image/compressed, as image_transport's compressed plugin does "
+                         "(format e.g. 'rgb8; jpeg compressed bgr8')",
+    'camera_raw': 'publish the image topic; false: image/compressed alone (camera_compressed '
+                  'set)',
     'joint_names': JOINT_NAMES,
     'trajectory_controller': 'name of the joint trajectory controller it stands in for',
     'position_controller': 'name of the forward position controller it stands in for',

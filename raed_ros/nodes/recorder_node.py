@@ -12,8 +12,17 @@ config, seed, package version and ``git describe``
 a recorder killed with SIGKILL loses at most the last second. A recorder that
 starts after the run did (the run directory already has iterations) or
 restarts (a bag exists: it writes ``bag.1`` ...) says so in ``custom_data``
-(``raed_ros.recording_start``). SIGINT / SIGTERM: it takes what is queued,
-closes the bag and exits 0.
+(``raed_ros.recording_start``); ``raed cell`` respawns a recorder that dies
+(``--record-on-death``). SIGINT / SIGTERM: it takes what is queued,
+closes the bag and exits 0. Every recorded topic is listed in the bag, with
+0 messages too (and in ``recording.json``, ``raed_ros.topics``, for a bag
+cut by a kill: ``raed repair-bag``).
+
+A camera stream (``camera_topic``) is large: MCAP chunks are compressed
+(``compression``, zstd by default) and the frames filtered
+(:class:`raed_ros.bag.camera.CameraFilter`): with ``camera_window`` only those
+received while an episode is open (command received, observation not yet),
+of those every ``camera_every``-th.
 
 Recording shares the cores with the run it records, so every CPU-second it
 spends slows the run. It therefore does not wake up per message: every
@@ -28,12 +37,15 @@ executor runs every ``EXECUTOR_S``, for QoS events and parameter services.
 
 import csv
 import importlib
+import json
 import pathlib
 import sys
 import threading
 import time
 
+from raed_ros.bag import camera as bag_camera
 from raed_ros.bag import graph as bag_graph
+from raed_ros.bag import messages as bag_messages
 from raed_ros.bag import writer as bag_writer
 from raed_ros.contract import topics
 from raed_ros.nodes import qos, runtime
@@ -47,8 +59,11 @@ NODE_PARAMETERS = {
     'out_dir': 'runs/cell',      # the bag goes to out_dir/bag (bag.1 ... when one exists)
     'bag_path': '',              # or exactly here
     'storage': 'mcap',           # mcap | sqlite3
+    'compression': 'zstd',       # zstd | lz4 (MCAP chunks; sqlite3: zstd per message) | none
     'topics': list(bag_graph.DEFAULT_TOPICS),
     'camera_topic': '',          # a real cell's camera stream (sensor_msgs/Image): opt-in
+    'camera_every': 1,           # of the camera frames, keep every k-th
+    'camera_window': True,       # only frames received while an episode is open
     'flush_s': bag_writer.FLUSH_S,
     'match_wait_s': 30.0,        # wait this long for publishers before taking commands
     # The run recorded (raed cell sets it; raed_ros.run_identity): kept in the bag, so
@@ -126,17 +141,34 @@ class RecorderNode(Node):
             raise ValueError(f'topics: not topics of the graph: {unknown}; '
                              f'known: {list(bag_graph.TOPICS)}')
         recorded = {t: bag_graph.TOPICS[t] for t in wanted}
-        if self.params['camera_topic']:
-            recorded[self.params['camera_topic']] = (bag_graph.CAMERA_TYPE, 'sensor')
+        bag_writer.check_compression(self.params['storage'], self.params['compression'])
+        self.camera_topic = self.params['camera_topic']
+        self.camera = None
+        if self.camera_topic:
+            recorded[self.camera_topic] = (bag_graph.CAMERA_TYPE, 'sensor')
+            self.camera = bag_camera.CameraFilter(self.params['camera_every'],
+                                                  self.params['camera_window'])
+            if self.camera.window and not {topics.CONTROLLER_TARGETS,
+                                           topics.OBSERVATION} <= set(wanted):
+                raise ValueError('camera_window: the episode windows need controller_targets '
+                                 'and observation among the recorded topics (or set '
+                                 'camera_window false)')
         base = pathlib.Path(self.params['bag_path'] or
                             pathlib.Path(self.params['out_dir']) / 'bag')
         path = bag_writer.free_path(base)
         start = recording_start(self.params['out_dir'], path != base)
         base.parent.mkdir(parents=True, exist_ok=True)
-        self.bag = bag_writer.BagWriter(path, self.params['storage'], bag_writer.run_identity(
+        identity = bag_writer.run_identity(
             '', self.run.seed, recording_start=start, source='recorder_node',
-            namespace=self.get_namespace(), run_id=self.params['run_id']),
-            flush_s=self.params['flush_s'])
+            namespace=self.get_namespace(), run_id=self.params['run_id'],
+            topics=json.dumps({self.resolve_topic_name(t): msgtype
+                               for t, (msgtype, _) in recorded.items()}))
+        if self.camera is not None:
+            identity['raed_ros.camera'] = f'{self.resolve_topic_name(self.camera_topic)}: ' \
+                + self.camera.describe()
+        self.bag = bag_writer.BagWriter(path, self.params['storage'], identity,
+                                        flush_s=self.params['flush_s'],
+                                        compression=self.params['compression'])
         self.run_config_resolved = False
         # The run config's sections import torch: on a thread, while recording goes on.
         self._imports = threading.Thread(target=_import_run_sections, daemon=True)
@@ -144,13 +176,21 @@ class RecorderNode(Node):
         self.types = {}
         self.subscriptions_ = []
         self.takers = []   # (subscription, fully qualified topic)
+        self.camera_taker = None
         self.recorded = recorded
+        self.windows = {}   # fully qualified topic -> what it tells the camera filter
+        if self.camera is not None and self.camera.window:
+            self.windows = {self.resolve_topic_name(topics.CONTROLLER_TARGETS): 'command',
+                            self.resolve_topic_name(topics.OBSERVATION): 'result',
+                            self.resolve_topic_name(topics.EPISODE_STATUS): 'failure'}
         for topic in recorded:
             if topic != topics.CONTROLLER_TARGETS:
                 self._subscribe(topic)
         self.received = 0
+        camera = f', camera {self.camera.describe()}' if self.camera is not None else ''
         self.get_logger().info(f'recording {len(recorded)} topic(s) into {path} '
-                               f'({self.params["storage"]}, recording {start})')
+                               f'({self.params["storage"]}, compression '
+                               f'{self.params["compression"]}{camera}, recording {start})')
 
     def _subscribe(self, topic):
         msgtype, profile = self.recorded[topic]
@@ -160,7 +200,10 @@ class RecorderNode(Node):
             message_class(msgtype), topic, self._callback(name), SUBSCRIPTION_QOS[profile],
             raw=True)
         self.subscriptions_.append(subscription)
-        self.takers.append((subscription, name))
+        if topic == self.camera_topic:
+            self.camera_taker = (subscription, name)
+        else:
+            self.takers.append((subscription, name))
 
     def subscribe_commands(self, executor, stop):
         """
@@ -194,8 +237,11 @@ class RecorderNode(Node):
         for torch, and messages are taken (and stamped) as they arrive.
         """
         from raed_ros import config as config_io
-        helper = rclpy.create_node('recorder_node_config', context=self.context,
-                                   namespace=self.get_namespace())
+        # The helper gets every setting given to this node (a params file's
+        # recorder_node section, ``-p recorder_node:...`` rules of raed cell).
+        helper = rclpy.create_node(
+            'recorder_node_config', context=self.context, namespace=self.get_namespace(),
+            parameter_overrides=list(runtime.parameter_overrides(self).values()))
         self.run_config_resolved = True
         try:
             resolved = runtime.declare_run_parameters(helper)
@@ -209,11 +255,31 @@ class RecorderNode(Node):
 
     def _callback(self, name):
         def record(data):   # the executor's path, while waiting for publishers
-            self._write(name, [(data, 0)])
+            if name == self.camera_taker_name():
+                self._write_frames([(data, 0)])
+            else:
+                self._write(name, [(data, 0)])
         return record
 
+    def camera_taker_name(self):
+        """Return the camera's fully qualified topic, or None."""
+        return self.camera_taker[1] if self.camera_taker else None
+
     def record_queued(self):
-        """Write every message queued on the subscriptions, topic by topic in turns."""
+        """
+        Write every message queued on the subscriptions, topic by topic in turns.
+
+        The camera's queue is taken first and written last: every command and
+        result received before one of its frames is then known to the camera
+        filter when it decides on that frame.
+        """
+        frames = []
+        if self.camera_taker is not None:
+            while True:
+                batch = runtime.take_batch(self.camera_taker[0], TAKE_ROUND)
+                frames += batch
+                if len(batch) < TAKE_ROUND:
+                    break
         active = list(self.takers)
         while active:
             for taker in list(active):
@@ -223,31 +289,88 @@ class RecorderNode(Node):
                     active.remove(taker)
                 if batch:
                     self._write(name, batch)
+        if frames:
+            self._write_frames(frames)
 
     def _write(self, name, batch):
         """Write ``[(bytes, received_ns)]`` of topic ``name``; 0 stamps are now."""
         if name not in self.bag.connections:
             self._add_connection(name)
         now = time.time_ns()
-        self.bag.write_batch(name, [(stamp or now, data) for data, stamp in batch])
+        stamped = [(stamp or now, data) for data, stamp in batch]
+        self.bag.write_batch(name, stamped)
         self.received += len(batch)
+        role = self.windows.get(name)
+        if role is not None:
+            self._tell_camera(role, stamped)
 
-    def _add_connection(self, name):
-        msgtype, profile = self.types[name]
+    def _tell_camera(self, role, stamped):
+        """Open (command) or close (observation, failure) the camera filter's windows."""
+        for received_ns, data in stamped:
+            try:
+                if role == 'failure':
+                    ids = failed_episodes(data)
+                else:
+                    ids = [bag_messages.header_stamp_id(data)]
+            except ValueError:
+                continue     # the analysis reports undecodable messages; a frame filter not
+            for episode_id in ids:
+                if role == 'command':
+                    self.camera.command(episode_id, received_ns)
+                else:
+                    self.camera.finished(episode_id, received_ns)
+
+    def _write_frames(self, batch):
+        """Write the camera frames of ``[(bytes, received_ns)]`` that the filter keeps."""
+        now = time.time_ns()
+        self.received += len(batch)
+        kept = self.camera.select([(stamp or now, data) for data, stamp in batch])
+        if kept:
+            name = self.camera_taker[1]
+            if name not in self.bag.connections:
+                self._add_connection(name)
+            self.bag.write_batch(name, kept)
+
+    def _add_connection(self, name, msgtype=None, profile=None):
+        if msgtype is None:
+            msgtype, profile = self.types[name]
         offered = [offered_qos(info.qos_profile)
                    for info in self.get_publishers_info_by_topic(name)]
         self.bag.add_topic(name, msgtype, offered or [bag_graph.PROFILES[profile]])
 
     def close(self):
-        """Take what is still queued and complete the bag."""
+        """Take what is still queued and complete the bag (every recorded topic listed)."""
         self.record_queued()
         if not self.run_config_resolved:
             self._imports.join(timeout=IMPORT_WAIT_S)
             self.resolve_run_config()
+        for topic, (msgtype, profile) in self.recorded.items():
+            name = self.resolve_topic_name(topic)
+            if name not in self.bag.connections:   # no message came: listed with 0
+                self._add_connection(name, msgtype, profile)
         self.bag.close()
+        camera = ''
+        if self.camera is not None:
+            camera = f'; camera frames kept {self.camera.kept}, dropped {self.camera.dropped}'
         self.get_logger().info(f'bag closed: {self.received} message(s), recorder CPU '
-                               f'{time.process_time():.2f} s; '
+                               f'{time.process_time():.2f} s{camera}; '
                                + ', '.join(f'{t} {n}' for t, n in self.bag.counts.items()))
+
+
+def failed_episodes(data):
+    """Return the episode ids an ``episode_status`` message (DiagnosticArray) names."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.serialization import deserialize_message
+    try:
+        message = deserialize_message(bytes(data), DiagnosticArray)
+    except Exception as error:   # noqa: B902 - any parse failure means a bad message
+        raise ValueError(f'episode_status: {error}') from None
+    ids = []
+    for status in message.status:
+        for pair in status.values:
+            if pair.key == 'episode' and pair.value.isdigit():
+                ids.append(int(pair.value))
+    return ids
 
 
 def main(args=None):

@@ -21,7 +21,9 @@ then addresses each command to one simulator (its name as the JointState's
 frame_id); a command with an empty frame_id is for any simulator. Once a
 distraction node was seen, an episode never runs without its verdict: it
 waits (logged every ``distraction_timeout_s``) for the restarted node, which
-answers aurora_node's re-sent command.
+answers aurora_node's re-sent command. Workers that stop answering (hung, or
+stopped) are noticed by the chunk they hold: past ``worker_stall_s`` the node
+says so, kills them, starts fresh ones and runs their chunks again.
 
 A simulator serves one run (:mod:`raed_ros.run_identity`): the one its
 ``run_id`` names, or, with none, the run of the first tagged command it takes.
@@ -57,6 +59,10 @@ NODE_PARAMETERS = {
     # distraction-free, and how long an episode waits for its verdict.
     'distraction_wait_s': 5.0,
     'distraction_timeout_s': 10.0,
+    # A chunk running longer than this means the workers stopped answering: they
+    # are restarted and the chunk runs again. 0: max(10 s, 5 x the median chunk),
+    # 120 s before a chunk has finished (workers boot, native code loads).
+    'worker_stall_s': 0.0,
     # The run served, <seed>-<hex tag> (raed cell sets it); empty: the run of the
     # first tagged command taken.
     'run_id': '',
@@ -76,6 +82,11 @@ HEARTBEAT_S = 0.5
 CHUNKS_PER_WORKER = 2
 # Chunk wall times kept for the median announced with each work request.
 CHUNK_TIMES = 32
+# worker_stall_s 0: a chunk stalls after the larger of these and STALL_FACTOR x
+# the median chunk time; before any chunk finished, after STALL_FIRST_S.
+STALL_FLOOR_S = 10.0
+STALL_FACTOR = 5.0
+STALL_FIRST_S = 120.0
 
 
 class UnclaimedVerdicts:
@@ -143,7 +154,7 @@ class SimulatorNode(Node):
         self.pending = {}          # episode id -> (controller, arrival time), not yet running
         self.verdicts = {}         # pending episode id -> Distraction | None
         self.unclaimed = UnclaimedVerdicts()   # verdicts without a pending command (yet)
-        self.running = []          # (episode ids, start time, Submitted) in submission order
+        self.running = []          # (episode ids, start time, Submitted, inputs) in order
         self.in_flight = set()     # episode ids of the running chunks
         self.done = collections.OrderedDict()
         self.clean = set()         # ids of clean_targets episodes: only ground truth goes out
@@ -164,10 +175,17 @@ class SimulatorNode(Node):
         self.work = self.create_publisher(DiagnosticArray, topics.WORK_REQUESTS, qos.EPISODE)
         self.taken = 0             # commands addressed to this simulator, so far
         self.chunk_times = collections.deque(maxlen=CHUNK_TIMES)
+        self.restarts = 0          # times the workers were restarted
         self.last_request = 0.0
         self.distraction_seen = False   # once true, no episode runs without its verdict
         self.last_wait_log = 0.0
         self.binding = run_identity.RunBinding(self.params['run_id'])
+
+    def waiting_for_verdicts(self):
+        """Return how many held episodes wait for their distraction verdict."""
+        if not self.distraction_seen:
+            return 0
+        return sum(1 for e in self.pending if e not in self.verdicts)
 
     def capacity(self):
         """Return how many more episodes this simulator asks for."""
@@ -186,6 +204,7 @@ class SimulatorNode(Node):
                           [('taken', str(self.taken)), ('capacity', str(self.capacity())),
                            ('chunk_size', str(self.params['chunk_size'])),
                            ('chunk_s', f'{chunk_s:.6f}'),
+                           ('waiting', str(self.waiting_for_verdicts())),
                            ('run_tag', f'{self.binding.tag:x}' if self.binding.tag else '')])]))
 
     def settle(self, executor):
@@ -303,6 +322,7 @@ class SimulatorNode(Node):
 
     def step(self):
         """Publish the chunks that finished, then start the episodes that are ready."""
+        self.check_workers()
         self.publish_finished()
         self.submit_ready()
         self.request_work()
@@ -325,14 +345,53 @@ class SimulatorNode(Node):
         controllers = np.array([self.pending.pop(e)[0] for e in episode_ids])
         distractions = [self.verdicts.pop(e, None) for e in episode_ids]
         self.in_flight.update(episode_ids)
+        self._start(episode_ids, controllers, distractions)
+
+    def _start(self, episode_ids, controllers, distractions):
         self.running.append((episode_ids, time.monotonic(), self.simulator.submit(
-            controllers, distractions, callback=self.chunk_finished.trigger)))
+            controllers, distractions, callback=self.chunk_finished.trigger),
+            (controllers, distractions)))
+
+    def stall_limit_s(self):
+        """Return how long a chunk may run before the workers count as stopped."""
+        if self.params['worker_stall_s'] > 0:
+            return self.params['worker_stall_s']
+        if not self.chunk_times:
+            return STALL_FIRST_S
+        return max(STALL_FLOOR_S, STALL_FACTOR * statistics.median(self.chunk_times))
+
+    def check_workers(self):
+        """
+        Restart the workers when the oldest running chunk has run past the stall limit.
+
+        A hung or stopped worker never finishes its chunk, while this node
+        keeps asking for work: aurora_node would see a live simulator that
+        finishes nothing. The chunks out are run again on fresh workers.
+        """
+        if not self.running or self.simulator.workers < 2:
+            return
+        now = time.monotonic()
+        oldest = min(started for _, started, _, _ in self.running)
+        limit = self.stall_limit_s()
+        if now - oldest <= limit:
+            return
+        chunks = self.running
+        self.running = []
+        episodes = sum(len(ids) for ids, _, _, _ in chunks)
+        self.get_logger().warning(
+            f'the simulator workers stopped answering: a chunk has run {now - oldest:.0f} s '
+            f'(limit {limit:.0f} s); restarting the {self.simulator.workers} workers and '
+            f'running the {episodes} episode(s) they held again')
+        self.simulator.restart_workers()
+        self.restarts += 1
+        for episode_ids, _, _, (controllers, distractions) in chunks:
+            self._start(episode_ids, controllers, distractions)
 
     def publish_finished(self):
         """Publish the observations and ground truth of every finished chunk."""
-        while self.running and any(chunk.ready() for _, _, chunk in self.running):
-            index = next(i for i, (_, _, chunk) in enumerate(self.running) if chunk.ready())
-            episode_ids, started, chunk = self.running.pop(index)
+        while self.running and any(chunk.ready() for _, _, chunk, _ in self.running):
+            index = next(i for i, (_, _, chunk, _) in enumerate(self.running) if chunk.ready())
+            episode_ids, started, chunk, _ = self.running.pop(index)
             self.publish(episode_ids, chunk.episodes())
             self.chunk_times.append(time.monotonic() - started)
             self.request_work(force=True)

@@ -21,6 +21,12 @@ per-message values (stamp, positions / pixels) into bytes the serializer
 wrote for the same layout (:class:`_Template`), and reads a message back at
 fixed offsets only when every other byte equals such serializer-written bytes.
 
+Before anything is decoded, what a node takes from outside can be measured
+on its bytes (:func:`image_layout`, :func:`point_cloud_layout`,
+:func:`check_diagnostic_array`): the fixed fields and the lengths of the
+strings and sequences are read at their offsets, nothing is copied, and a
+message over its topic's bounds is refused unread, whatever it holds.
+
 Readers accept any bytes after the message (rmw_fastrtps pads, and rclpy's
 ``serialize_message`` returns up to 8 bytes of junk after the end) and
 other encapsulations (big-endian CDR via rosbags, anything else via
@@ -29,6 +35,7 @@ bytes, whatever the exception, comes out as :class:`DecodeError` with the
 reason (:func:`decoder`).
 """
 
+import dataclasses
 import functools
 import struct
 import types
@@ -47,6 +54,10 @@ MAX_REASON = 300
 # distraction topics' largest legitimate message (32 verdicts) is ~10 KB,
 # and parsing costs a Python object per string.
 MAX_DIAGNOSTIC_BYTES = 1 << 20
+# Statuses in a DiagnosticArray, and values in one status, that any reader
+# takes at most (a chunk of 4096 episodes, one status or value each); a
+# topic's own bounds (raed_ros.nodes.convert) are tighter.
+MAX_DIAGNOSTIC_ITEMS = 4096
 
 JOINT_STATE = 'sensor_msgs/msg/JointState'
 IMAGE = 'sensor_msgs/msg/Image'
@@ -64,8 +75,8 @@ class DecodeError(ValueError):
 
 
 def reason(error):
-    """Return one short line saying what ``error`` was."""
-    text = str(error) if isinstance(error, ValueError) else \
+    """Return one short line saying what ``error`` (an exception, or a reason's text) was."""
+    text = str(error) if isinstance(error, (ValueError, str)) else \
         f'{type(error).__name__}: {error}'
     text = ' '.join(text.split())
     return text if len(text) <= MAX_REASON else text[:MAX_REASON - 3] + '...'
@@ -457,13 +468,195 @@ def diagnostic_array(stamp, frame_id, statuses):
 
 
 @decoder
-def read_diagnostic_array(data):
-    """Return a DiagnosticArray-like object from bytes; larger ones than any of ours unread."""
-    if len(data) > MAX_DIAGNOSTIC_BYTES:
-        raise DecodeError(f'DiagnosticArray of {len(data)} bytes refused unread '
-                          f'(at most {MAX_DIAGNOSTIC_BYTES})')
+def read_diagnostic_array(data, limits=None):
+    """
+    Return a DiagnosticArray-like object from bytes; larger ones than any of ours unread.
+
+    ``limits`` (:class:`DiagnosticLimits`, default :data:`DIAGNOSTIC_LIMITS`)
+    are checked on the bytes first (:func:`check_diagnostic_array`).
+    """
+    data = check_diagnostic_array(data, limits or DIAGNOSTIC_LIMITS)
     msg = deserialize(data, DIAGNOSTIC_ARRAY)
     for status in msg.status:
         if isinstance(status.level, int):   # rosbags' signed int8 -> the octet's value
             status.level &= 0xff
     return msg
+
+
+# --- bounds read off the bytes, before anything is decoded ---------------------------
+# Plain CDR (little- or big-endian) aligns each primitive to its size, counted
+# from the end of the 4-byte encapsulation header; a string is a uint32 length
+# (its NUL included) and its bytes, a sequence a uint32 count and its items.
+
+_U32 = {CDR_LE: struct.Struct('<I'), CDR_BE: struct.Struct('>I')}
+
+
+def _bounded(data, max_bytes, what):
+    """Return ``data`` (bytes) unless it is longer than ``max_bytes``: refused unread."""
+    if not isinstance(data, (bytes, bytearray, memoryview)):
+        raise DecodeError(f'expected serialized bytes, got {type(data).__name__}')
+    if len(data) > max_bytes:
+        raise DecodeError(f'{what} of {len(data)} bytes refused unread (at most {max_bytes})')
+    return _as_bytes(data)
+
+
+class _Scan:
+    """A cursor over plain CDR that reads fixed fields and lengths, copying nothing."""
+
+    __slots__ = ('data', 'at', 'u32', 'what')
+
+    def __init__(self, data, what):
+        self.data, self.what, self.at = data, what, _ENCAPSULATION
+        self.u32 = _U32[data[:2]]
+
+    def need(self, size):
+        if size > len(self.data) - self.at:
+            raise DecodeError(f'{self.what} truncated: {size} bytes needed at byte '
+                              f'{self.at}, {max(len(self.data) - self.at, 0)} there')
+
+    def uint32(self):
+        self.at += -(self.at - _ENCAPSULATION) % 4
+        self.need(4)
+        value, = self.u32.unpack_from(self.data, self.at)
+        self.at += 4
+        return value
+
+    def octet(self):
+        self.need(1)
+        self.at += 1
+        return self.data[self.at - 1]
+
+    def count(self, limit, what, item_bytes):
+        """Read a sequence's length; refuse more than ``limit`` items, or more than fit."""
+        count = self.uint32()
+        if count > limit:
+            raise DecodeError(f'{self.what} with {count} {what} refused unread (at most '
+                              f'{limit})')
+        self.need(count * item_bytes)
+        return count
+
+    def skip(self, limit, what):
+        """Step over a string (or a byte sequence); refuse one over ``limit`` bytes."""
+        length = self.uint32()
+        if limit is not None and length > limit + 1:
+            raise DecodeError(f'{self.what}: a {what} of {length - 1} bytes refused unread '
+                              f'(at most {limit})')
+        self.need(length)
+        self.at += length
+        return self.at - length, length
+
+    def text(self, limit, what):
+        start, length = self.skip(limit, what)
+        return self.data[start:start + max(length - 1, 0)].decode(errors='replace')
+
+    def header(self):
+        self.uint32()
+        self.uint32()
+        self.skip(None, 'frame_id')
+
+
+def _scan(data, max_bytes, what):
+    """Return a :class:`_Scan` of ``data`` after the size check; None for another encapsulation."""
+    data = _bounded(data, max_bytes, what)
+    if len(data) < _ENCAPSULATION:
+        raise DecodeError(f'{len(data)} bytes: shorter than the CDR encapsulation header')
+    return _Scan(data, what) if data[:2] in _U32 else None
+
+
+@decoder
+def image_layout(data, max_bytes):
+    """
+    Return an Image's layout read off its bytes, without its pixels; None if not plain CDR.
+
+    ``SimpleNamespace(height, width, encoding, is_bigendian, step, size)``,
+    ``size`` the length of ``data``'s pixel sequence (all there). Bytes over
+    ``max_bytes`` are refused unread; another encapsulation (None) is only
+    size-checked.
+    """
+    scan = _scan(data, max_bytes, 'Image')
+    if scan is None:
+        return None
+    scan.header()
+    height, width = scan.uint32(), scan.uint32()
+    encoding = scan.text(64, 'encoding')
+    is_bigendian = scan.octet()
+    step = scan.uint32()
+    _, size = scan.skip(None, 'data')
+    return types.SimpleNamespace(height=height, width=width, encoding=encoding,
+                                 is_bigendian=is_bigendian, step=step, size=size)
+
+
+# PointField: name (at least its length and NUL), offset, datatype, count.
+_POINT_FIELD_MIN_BYTES = 4 + 1 + 4 + 1 + 4
+MAX_POINT_FIELDS = 64
+
+
+@decoder
+def point_cloud_layout(data, max_bytes):
+    """
+    Return a PointCloud2's layout read off its bytes, without its points; None if not plain CDR.
+
+    ``SimpleNamespace(height, width, fields, is_bigendian, point_step,
+    row_step, size)``: ``fields`` as ``((name, offset, datatype, count), ...)``,
+    ``size`` the length of its data (all there). Bytes over ``max_bytes``
+    are refused unread.
+    """
+    scan = _scan(data, max_bytes, 'PointCloud2')
+    if scan is None:
+        return None
+    scan.header()
+    height, width = scan.uint32(), scan.uint32()
+    fields = []
+    for _ in range(scan.count(MAX_POINT_FIELDS, 'fields', _POINT_FIELD_MIN_BYTES)):
+        name = scan.text(256, 'field name')
+        offset = scan.uint32()
+        datatype = scan.octet()
+        fields.append((name, offset, datatype, scan.uint32()))
+    is_bigendian = scan.octet()
+    point_step, row_step = scan.uint32(), scan.uint32()
+    _, size = scan.skip(None, 'data')
+    return types.SimpleNamespace(height=height, width=width, fields=tuple(fields),
+                                 is_bigendian=is_bigendian, point_step=point_step,
+                                 row_step=row_step, size=size)
+
+
+@dataclasses.dataclass(frozen=True)
+class DiagnosticLimits:
+    """What a topic's DiagnosticArray may hold, checked on its bytes before decoding."""
+
+    max_bytes: int = MAX_DIAGNOSTIC_BYTES
+    statuses: int = MAX_DIAGNOSTIC_ITEMS     # statuses in the array
+    values: int = MAX_DIAGNOSTIC_ITEMS       # key / value pairs in one status
+    string: int = None                      # bytes of any one string; None: max_bytes only
+
+
+DIAGNOSTIC_LIMITS = DiagnosticLimits()
+# DiagnosticStatus: level, name, message, hardware_id (a length and a NUL
+# each, at least) and the values' count; KeyValue: two strings.
+_STATUS_MIN_BYTES = 1 + 3 * 5 + 4
+_KEY_VALUE_MIN_BYTES = 2 * 5
+
+
+@decoder
+def check_diagnostic_array(data, limits=DIAGNOSTIC_LIMITS):
+    """
+    Return ``data`` (bytes) if the DiagnosticArray in it is within ``limits``, else refuse it.
+
+    Reads only the lengths (statuses, values, strings), at their offsets, and
+    stops at the first one over its bound: a message of 100,000 statuses
+    costs a size check, not 100,000 objects. Another encapsulation is only
+    size-checked (rclpy decodes it).
+    """
+    scan = _scan(data, limits.max_bytes, 'DiagnosticArray')
+    if scan is None:
+        return _as_bytes(data)
+    scan.header()
+    string = limits.string
+    for _ in range(scan.count(limits.statuses, 'statuses', _STATUS_MIN_BYTES)):
+        scan.octet()
+        for what in ('name', 'message', 'hardware_id'):
+            scan.skip(string, what)
+        for _ in range(scan.count(limits.values, 'values in a status', _KEY_VALUE_MIN_BYTES)):
+            scan.skip(string, 'key')
+            scan.skip(string, 'value')
+    return scan.data

@@ -10,9 +10,18 @@ share a batch, and one that finishes sooner asks, and gets, more. A simulator
 silent for longer than its deadline (``factor`` x its announced median chunk
 time, never less than ``floor_s``) is lost, and so is one whose node name
 comes back under a new name (respawned): its outstanding episodes are handed
-back for re-sending. An episode out longer than that at a simulator that is
-alive is sent to it again (it ignores the copy, but the distraction node
-answers it: a restarted distraction node gets the verdicts it missed).
+back for re-sending.
+
+Liveness is finishing episodes, not sending heartbeats: a simulator that holds
+episodes longer than its deadline (the larger of the announced chunk time
+and the wait it has measurably needed so far, times ``factor``) misses: they
+are taken back and handed out again, to the others first (a simulator ignores
+a copy of an episode it holds, and the distraction node answers the copy: a
+restarted distraction node gets the verdicts it missed). After
+``max_misses`` misses in a row (no episode finished in between) it is dropped
+for the run: it keeps asking, and is never sent work again. A simulator that
+says its late episodes wait for distraction verdicts (``waiting``) does not
+miss: the distraction node is what is lost.
 
 What a work request says is someone else's word, so it is bounded: the
 numbers are clamped to :data:`LIMITS` (:func:`clamp_request`), the table holds
@@ -27,10 +36,11 @@ import time
 
 # The bounds a work request's numbers are clamped to (docs/INTERFACES.md).
 LIMITS = {'capacity': (0, 4096), 'chunk_size': (1, 4096), 'chunk_s': (0.0, 600.0),
-          'taken': (0, 2 ** 53)}
+          'taken': (0, 2 ** 53), 'waiting': (0, 2 ** 20)}
 MAX_IDENTITY = 256          # characters of a simulator's name
 MAX_SIMULATORS = 64         # identities known at once
 FORGET_LOST_S = 300.0       # a lost simulator is forgotten this long after its last request
+MAX_MISSES = 3              # deadlines missed in a row before a simulator is dropped
 
 
 def clamp_request(taken, capacity, chunk_size, chunk_s):
@@ -44,11 +54,19 @@ def clamp_request(taken, capacity, chunk_size, chunk_s):
         raise ValueError(f'chunk_s {chunk_s!r} is not a finite number')
     values = {'taken': taken, 'capacity': capacity, 'chunk_size': chunk_size,
               'chunk_s': chunk_s}
-    for name, (low, high) in LIMITS.items():
+    for name in values:
+        low, high = LIMITS[name]
         if values[name] < 0:
             raise ValueError(f'{name} {values[name]!r} is negative')
         values[name] = min(max(values[name], low), high)
     return values['taken'], values['capacity'], values['chunk_size'], values['chunk_s']
+
+
+def clamp_waiting(waiting):
+    """Return a work request's count of episodes waiting for verdicts, clamped; ValueError."""
+    if waiting < 0:
+        raise ValueError(f'waiting {waiting!r} is negative')
+    return min(waiting, LIMITS['waiting'][1])
 
 
 @dataclasses.dataclass
@@ -64,33 +82,51 @@ class Simulator:
     chunk_s: float = 0.0    # its median chunk wall time
     sent: int = 0           # commands addressed to it
     lost: bool = False
+    dropped: bool = False   # missed max_misses deadlines in a row: no work for the run
+    misses: int = 0         # deadlines missed since it last finished an episode
+    waited_s: float = 0.0   # the longest an episode it finished waited there
+    waiting: int = 0        # episodes it holds that wait for a distraction verdict
     out: dict = dataclasses.field(default_factory=dict)   # episode id -> last send time
 
     def credit(self):
         """Return how many episodes it can be sent now."""
-        return 0 if self.lost else max(0, self.capacity - (self.sent - self.taken))
+        if self.lost or self.dropped:
+            return 0
+        return max(0, self.capacity - (self.sent - self.taken))
 
 
 class WorkPool:
     """The simulators of the domain and the episodes each one holds."""
 
     def __init__(self, floor_s=5.0, factor=10.0, clock=time.monotonic,
-                 max_simulators=MAX_SIMULATORS, forget_s=FORGET_LOST_S):
+                 max_simulators=MAX_SIMULATORS, forget_s=FORGET_LOST_S, max_misses=MAX_MISSES):
         """Lose a simulator silent for ``factor`` x its chunk time, at least ``floor_s``."""
         self.floor_s, self.factor, self.clock = floor_s, factor, clock
         self.max_simulators, self.forget_s = max_simulators, forget_s
+        self.max_misses = max_misses
         self.simulators = {}     # identity -> Simulator
         self.refused = 0         # requests of new identities refused: the table was full
 
     def deadline(self, simulator):
-        """Return the silence (and episode wait) after which ``simulator`` counts as lost."""
-        return max(self.floor_s, self.factor * simulator.chunk_s)
+        """
+        Return the silence (and episode wait) after which ``simulator`` counts as lost.
+
+        From the measured pace: ``factor`` x its announced chunk time, or twice
+        the longest wait an episode it finished has had (a simulator with a
+        deep queue is slower per episode than its chunk time), never below
+        ``floor_s``.
+        """
+        return max(self.floor_s, self.factor * simulator.chunk_s, 2.0 * simulator.waited_s)
 
     def live(self):
-        """Return the simulators not lost, in the order they first asked."""
-        return [s for s in self.simulators.values() if not s.lost]
+        """Return the simulators not lost or dropped, in the order they first asked."""
+        return [s for s in self.simulators.values() if not s.lost and not s.dropped]
 
-    def announce(self, identity, node, taken, capacity, chunk_size=1, chunk_s=0.0):
+    def all_dropped(self):
+        """Return True when simulators were known and every one of them is dropped."""
+        return bool(self.simulators) and all(s.dropped for s in self.simulators.values())
+
+    def announce(self, identity, node, taken, capacity, chunk_size=1, chunk_s=0.0, waiting=0):
         """
         Record a work request; return ``[(lost simulator, its episodes)]``.
 
@@ -109,9 +145,11 @@ class WorkPool:
                 if other.node == node:
                     losses.append(self.lose(other))
             simulator = self.simulators[identity] = Simulator(identity, node, now)
-        simulator.lost = False
+        if not simulator.dropped:
+            simulator.lost = False
         simulator.last_seen, simulator.taken, simulator.capacity = now, taken, capacity
         simulator.chunk_size, simulator.chunk_s = max(1, chunk_size), max(0.0, chunk_s)
+        simulator.waiting = max(0, waiting)
         return losses
 
     def prune(self):
@@ -141,7 +179,12 @@ class WorkPool:
                 if now - s.last_seen > self.deadline(s)]
 
     def overdue(self):
-        """Return ``[(simulator, episodes)]`` out longer than its deadline (sent again)."""
+        """
+        Return ``[(simulator, episodes, dropped)]``: episodes out past its deadline, taken back.
+
+        Each such simulator misses once; ``dropped`` is True when that was its
+        ``max_misses``-th miss in a row: it gets no more work this run.
+        """
         now = self.clock()
         late = []
         for simulator in self.live():
@@ -153,7 +196,19 @@ class WorkPool:
                     break
                 episodes.append(episode_id)
             if episodes:
-                late.append((simulator, sorted(episodes)))
+                for episode_id in episodes:
+                    del simulator.out[episode_id]
+                if simulator.waiting:
+                    # It waits for verdicts (a distraction node lost): not its fault; the
+                    # copies sent again make the restarted distraction node answer.
+                    late.append((simulator, sorted(episodes), False))
+                    continue
+                simulator.misses += 1
+                if simulator.misses >= self.max_misses:
+                    simulator.dropped = True
+                    episodes = sorted(set(episodes) | set(simulator.out))
+                    simulator.out.clear()
+                late.append((simulator, sorted(episodes), simulator.dropped))
         return late
 
     def sent(self, simulator, episode_id):
@@ -183,9 +238,13 @@ class WorkPool:
         return assigned
 
     def finished(self, episode_id):
-        """Forget an episode whose results are in, wherever it was."""
+        """Forget an episode whose results are in, wherever it was; its holder is alive."""
+        now = self.clock()
         for simulator in self.simulators.values():
-            simulator.out.pop(episode_id, None)
+            sent = simulator.out.pop(episode_id, None)
+            if sent is not None:
+                simulator.misses = 0
+                simulator.waited_s = max(simulator.waited_s, now - sent)
 
     def clear(self):
         """Forget every outstanding episode (a batch ended)."""
