@@ -235,8 +235,11 @@ def test_a_flood_on_every_topic_leaves_aurora_node_bounded_and_its_collection_un
           f'{flood.rounds} rounds of {round_mb:.0f} MB')
     assert flood.aborted is None, f'aurora_node grew to {flood.aborted:.0f} MB'
     assert flooded.peak() <= bound, (calm.peak(), flooded.peak(), bound)
-    # What it kept is a small part of what came: it does not grow with the flood.
-    assert sent_mb > 5 * (flooded.peak() - calm.peak()), (sent_mb, flooded.peak())
+    # A real flood came (at least 10 rounds: the run lasts longer than 5 s) and what
+    # aurora_node kept is a small part of it: it does not grow with the flood. (The ratio
+    # depends on how long the run lasts, so it is bounded loosely: 2x, measured 4.9-8x.)
+    assert flood.rounds >= 10, flood.rounds
+    assert sent_mb > 2 * (flooded.peak() - calm.peak()), (sent_mb, flooded.peak())
 
     got = flooded.collection()
     for name in COMPARED:
