@@ -74,6 +74,12 @@ class AuroraConfig:
     # spacing, so the collection overshoots its target by 25-40% at the CPU preset
     # whatever alpha is; only a rebuild removes members.
     container_update_period: int = 0
+    # A DIAGNOSTIC, never a method (not in the paper): every member whose episode
+    # moved no object of interest (the ground-truth moved flag, as it happened) gets
+    # one shared BD, as the AE effectively gives all of them (identical images). It
+    # measures how much of RAED's diversity deficit the no-move fill explains
+    # (docs/RESULTS.md, the mechanism). Ground truth never reaches the learner.
+    oracle_no_move_bd: bool = False
     # Run bookkeeping (not in the paper): checkpoint and metric cadence in iterations.
     checkpoint_every: int = 10
     # Metrics need a distraction-free re-evaluation of new members (see
@@ -103,6 +109,9 @@ class AuroraConfig:
         if self.container_update_period < 0:
             raise ValueError('aurora.container_update_period: must be >= 0 (0: only at '
                              f'trainings), got {self.container_update_period!r}')
+        if not isinstance(self.oracle_no_move_bd, bool):
+            raise ValueError('aurora.oracle_no_move_bd: expected true or false (a diagnostic), '
+                             f'got {self.oracle_no_move_bd!r}')
         if self.l_alpha < 0.0:
             raise ValueError(f'aurora.l_alpha: must be >= 0, got {self.l_alpha!r}')
 

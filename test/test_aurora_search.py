@@ -383,3 +383,42 @@ def test_config_rejects_bad_values():
         AuroraConfig(container_update_period=-1)
     assert AuroraConfig().resolved_iterations('air_hockey') == 15000
     assert AuroraConfig().resolved_iterations('object_arrangement') == 4000
+
+
+class ControllerProjection(PrincipalComponents):
+    """A RAED-like toy: the BD is a projection of the controller, never of the image."""
+
+    def fit(self, controllers, observations):
+        """Nothing to learn; the BD scale stays."""
+        self.fitted_sizes.append(len(controllers))
+        return {'samples': len(controllers)}
+
+    def encode(self, controllers, observations):
+        """Return the first two controller values as the BD."""
+        return np.asarray(controllers, dtype=np.float32)[:, :2] * 3.0
+
+
+def _unmoved_counts(oracle):
+    settings = {'batch_size': 32, 'target_size': 60, 'iterations': 25,
+                'l_alpha': 5e-6 * 8000 / 60, 'oracle_no_move_bd': oracle}
+    search = Aurora('air_hockey', 'raed', seed=3, config=AuroraConfig(**settings),
+                    representation=ControllerProjection(3))
+    counts = []
+    while not search.done:
+        report = step(search)
+        counts.append((report.trained, int((~search.collection['moved'].any(axis=1)).sum())))
+    return counts, search
+
+
+def test_the_oracle_diagnostic_gives_every_unmoved_member_one_shared_bd():
+    # Without it, a controller-based BD spreads the controllers that miss the puck
+    # over their own region (the no-move fill); with it, they share one point, as
+    # the AE's identical images do, so the collection keeps one of them, trainings too.
+    plain, _ = _unmoved_counts(False)
+    oracle, search = _unmoved_counts(True)
+    assert max(n for _, n in plain) > 3
+    assert all(n <= 1 for _, n in oracle) and any(trained for trained, _ in oracle)
+    unmoved = ~search.collection['moved'].any(axis=1)
+    assert unmoved.sum() == 1
+    with pytest.raises(ValueError):
+        AuroraConfig(oracle_no_move_bd='yes')

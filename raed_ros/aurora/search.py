@@ -205,6 +205,8 @@ class Aurora:
             bds = np.asarray(self.representation.encode(controllers.astype(np.float32), images),
                              dtype=np.float64)
             network_s += time.perf_counter() - tick
+            if self.config.oracle_no_move_bd:
+                bds = self._oracle_bds(bds, _unmoved(ground_truths))
             finite = np.isfinite(bds).all(axis=1)
             for n in np.flatnonzero(~finite):
                 rejected.append((int(batch.episode_ids[positions[n]]), 'BD not finite'))
@@ -254,9 +256,34 @@ class Aurora:
         report = self.representation.fit(controllers, observations)
         bds = np.asarray(self.representation.encode(controllers, observations), dtype=np.float64)
         bds = np.where(np.isfinite(bds), bds, 0.0)
+        if self.config.oracle_no_move_bd:
+            bds = self._oracle_bds(bds, ~self.collection['moved'].any(axis=1), fresh=True)
         self._rebuild(self.collection['bds'], bds)
         self.last_training = report
         return report
+
+    def _oracle_bds(self, bds, unmoved, fresh=False):
+        """
+        Return ``bds`` with every unmoved member at one shared BD (the oracle diagnostic).
+
+        The shared point is the one the collection's unmoved members already
+        hold, so a new unmoved controller is never novel (as with the AE, whose
+        unmoved members all see the same image); with none yet, or after a
+        training (``fresh``: every BD re-encoded), the mean of the unmoved BDs.
+        """
+        unmoved = np.asarray(unmoved, dtype=bool)
+        if not unmoved.any():
+            return bds
+        bds = bds.copy()
+        shared = None
+        if not fresh and len(self.collection):
+            held = ~self.collection['moved'].any(axis=1)
+            if held.any():
+                shared = self.collection['bds'][np.flatnonzero(held)[0]]
+        if shared is None:
+            shared = bds[unmoved].mean(axis=0)
+        bds[unmoved] = shared
+        return bds
 
     def update_container(self):
         """
@@ -365,3 +392,9 @@ class Aurora:
                                     np.asarray(pending['controllers'], dtype=np.float64))
         search.collection = search.collection.from_arrays(state['collection'])
         return search
+
+
+def _unmoved(ground_truths):
+    """Return, per ground truth, True when its episode moved no object of interest."""
+    return np.array([not np.asarray(truth.moved, dtype=bool).any() for truth in ground_truths],
+                    dtype=bool)

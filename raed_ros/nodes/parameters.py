@@ -79,6 +79,9 @@ RUN_CONFIG = {
                                       'min(N, N_target) members (beyond the paper)',
     'aurora.container_update_period': 'also rebuild an oversized collection every this '
                                       'many iterations; 0: only at trainings',
+    'aurora.oracle_no_move_bd': 'A DIAGNOSTIC, not a method: members whose episode moved no '
+                                'object of interest (ground truth) share one BD, as the '
+                                "AE's identical images do",
     'aurora.checkpoint_every': 'write a checkpoint every this many iterations',
     'aurora.metrics_every': 'compute the metrics (a distraction-free re-evaluation) every '
                             'this many iterations',
