@@ -87,6 +87,26 @@ def test_the_camera_filter_keeps_frames_inside_episode_windows_then_every_kth():
             CameraFilter(every=bad)
 
 
+def test_the_camera_filter_applies_window_events_in_receive_order_whatever_order_given():
+    # A recorder takes its topics one after another: an episode's observation (received
+    # at 30) can be handed over before its command (received at 10).
+    from raed_ros.bag.camera import CameraFilter
+    from raed_ros.nodes import convert, recorder_node
+    from rclpy.serialization import serialize_message
+    import numpy as np
+    frames = [(t, f'frame {t}') for t in range(0, 60, 5)]
+    given = CameraFilter()
+    given.tell([(30, 'finished', 4), (10, 'command', 4)])
+    assert [t for t, _ in given.select(frames)] == [10, 15, 20, 25, 30]
+    assert given.open == {}
+    # The events of the messages themselves: the episode id from the header stamp.
+    command = serialize_message(convert.controller_to_joint_state([0.5] * 4, 4))
+    result = serialize_message(convert.observation_to_image(np.zeros((40, 40)), 4, 'c'))
+    assert recorder_node.window_events(10, 'command', command) == [(10, 'command', 4)]
+    assert recorder_node.window_events(30, 'result', result) == [(30, 'finished', 4)]
+    assert recorder_node.window_events(5, 'result', b'junk') == []
+
+
 def test_the_episode_id_is_read_from_the_raw_header_stamp():
     from raed_ros.bag import messages
     from raed_ros.nodes import convert

@@ -211,7 +211,9 @@ def test_a_killed_recorder_node_leaves_a_bag_that_repairs_into_a_readable_one(
                 for connection, _, data in bag.messages()
                 if connection.topic == '/image']
     stamps = [t for t, _ in messages['/image']]
-    assert stamps and all(any(a <= t <= b for a, b in windows) for t in stamps)
+    outside = [(tag, t) for tag, t in zip(tags, stamps)
+               if not any(a <= t <= b for a, b in windows)]
+    assert stamps and not outside, (outside, windows)
     assert any(tag.startswith('inside') for tag in tags)
     assert len(tags) < FRAMES * (2 * EPISODES + 1)    # the frames outside were dropped
     custom = json.loads(reader.sidecar_data(bag_path)['raed_ros.topics'])

@@ -105,7 +105,7 @@ def rss_mb(pid):
     return None
 
 
-SUMMARY = re.compile(r'dropped (\d+) more (.+?)\(s\) in 5 s; the last: ')
+SUMMARY = re.compile(r'dropped (\d+) more (.+?)\(s\) in [0-9.]+ s; the last: ')
 
 
 def drop_counts(lines):
@@ -235,11 +235,15 @@ def test_a_flood_on_every_topic_leaves_aurora_node_bounded_and_its_collection_un
           f'{flood.rounds} rounds of {round_mb:.0f} MB')
     assert flood.aborted is None, f'aurora_node grew to {flood.aborted:.0f} MB'
     assert flooded.peak() <= bound, (calm.peak(), flooded.peak(), bound)
-    # A real flood came (at least 10 rounds: the run lasts longer than 5 s) and what
-    # aurora_node kept is a small part of it: it does not grow with the flood. (The ratio
-    # depends on how long the run lasts, so it is bounded loosely: 2x, measured 4.9-8x.)
-    assert flood.rounds >= 10, flood.rounds
-    assert sent_mb > 2 * (flooded.peak() - calm.peak()), (sent_mb, flooded.peak())
+    # A real flood came, at its pace for the whole run (how long that is depends on the
+    # machine: 3.3-10 s measured), and the bound above held through it. With a long
+    # enough flood, what aurora_node kept is also a small part of what was sent: it does
+    # not grow with the flood (2x asserted, 4.9-8x measured; a short flood is mostly the
+    # fixed in-flight buffers the bound allows, so the ratio says nothing there).
+    assert flood.rounds >= max(4, 0.5 * flood.seconds() * ROUNDS_PER_S), \
+        (flood.rounds, flood.seconds())
+    if flood.rounds >= 2 * IN_FLIGHT_ROUNDS:
+        assert sent_mb > 2 * (flooded.peak() - calm.peak()), (sent_mb, flooded.peak())
 
     got = flooded.collection()
     for name in COMPARED:
@@ -436,6 +440,24 @@ def test_the_drop_log_shows_each_sort_of_reason_once_a_window_and_counts_the_res
     for index in range(40):   # at most burst + causes lines of a kind per window
         drops.drop('ground truth', f'sort {"ab"[index % 2] * (index + 1)}')
     assert sum('ground truth' in text for _, text in logger.lines) == 3 + 4
+
+
+def test_the_drop_log_reports_its_open_windows_when_the_node_shuts_down():
+    # A run shorter than a window must still say how much it dropped.
+    now, logger = [0.0], Logger()
+    drops = droplog.DropLog(logger, burst=2, window_s=5.0, clock=lambda: now[0])
+    quiet = droplog.DropLog(Logger(), burst=2, window_s=5.0, clock=lambda: now[0])
+    for _ in range(7):
+        drops.drop('observation', 'duplicate result for episode id 3')
+    now[0] = 3.25
+    drops.flush()
+    assert len(logger.lines) == 2            # the window is not over: nothing reported yet
+    droplog.close_all()                       # what runtime.finish calls
+    assert logger.lines[-1] == ('warning', 'dropped 5 more observation(s) in 3.2 s; the last: '
+                                           'duplicate result for episode id 3')
+    assert quiet.logger.lines == []          # nothing dropped, nothing said
+    droplog.close_all()
+    assert len(logger.lines) == 3            # reported once
 
 
 def test_the_drop_log_says_and_drops_through_an_rclpy_logger():

@@ -44,6 +44,20 @@ class CameraFilter:
         if start is not None:
             self.closed.append((start, received_ns))
 
+    def tell(self, events):
+        """
+        Apply ``[(received_ns, 'command' | 'finished', episode_id)]`` in receive order.
+
+        A recorder takes its queues topic by topic, so an episode's observation
+        can be taken before its command; told in that order, the window would
+        open after it closed and never close.
+        """
+        for received_ns, kind, episode_id in sorted(events, key=lambda event: event[0]):
+            if kind == 'command':
+                self.command(episode_id, received_ns)
+            else:
+                self.finished(episode_id, received_ns)
+
     def inside(self, received_ns):
         """Return True when a frame received at ``received_ns`` falls in an episode window."""
         if any(start <= received_ns for start in self.open.values()):

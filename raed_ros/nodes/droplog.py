@@ -6,7 +6,9 @@ A node logs every message it drops with the reason. Under a flood of junk
 node's work (~0.2 ms a line here: console, log file and ``/rosout``) and
 grow the log without bound, so after ``burst`` lines of one kind within
 ``window_s`` seconds the rest of that window is counted and reported in
-one line when the window ends: ``dropped N more controller target(s) ...``.
+one line when the window ends: ``dropped N more controller target(s) ...``
+(or when the node shuts down: :func:`close_all`, so a run that ends inside a
+window still reports what it dropped).
 A reason of another sort than those already shown in the window (its text
 without numbers and quoted names: "Image is 39x40" and "Image is 1000x1000"
 are one sort, "duplicate result" another) still gets its line, up to
@@ -20,6 +22,7 @@ publisher's gid, so a drop cannot be traced to the node that sent it.
 
 import re
 import time
+import weakref
 
 from raed_ros.nodes import wire
 
@@ -29,6 +32,15 @@ DROP_CAUSES = 16
 # What a reason's sort leaves out: numbers, quoted text, and what follows the start.
 _VARIABLE = re.compile(r"'[^']*'|\"[^\"]*\"|[0-9]+(?:\.[0-9]*)?(?:e[-+]?[0-9]+)?")
 _SORT_CHARS = 48
+
+
+_OPEN = weakref.WeakSet()   # every DropLog alive, for close_all
+
+
+def close_all():
+    """Report every window still open of every DropLog (a node shutting down calls it)."""
+    for drops in list(_OPEN):
+        drops.close()
 
 
 def reason_sort(reason):
@@ -47,6 +59,7 @@ class DropLog:
         # kind -> [window start, lines logged, suppressed, last reason, sorts shown]
         self._windows = {}
         self._said = set()   # kinds logged with say(), not drops
+        _OPEN.add(self)
 
     def drop(self, what, error):
         """Log (or count) that a ``what`` message was dropped because of ``error``."""
@@ -78,15 +91,21 @@ class DropLog:
         window[3] = reason
         return False
 
-    def flush(self, now=None):
-        """Report the windows that ended; call it now and then (the nodes' loops do)."""
+    def flush(self, now=None, final=False):
+        """Report the windows that ended (every window when ``final``); call it now and then."""
         now = self.clock() if now is None else now
         for what, (start, _, suppressed, last, _) in list(self._windows.items()):
-            if now - start >= self.window_s:
+            if now - start >= self.window_s or final:
                 del self._windows[what]
+                span = f'{self.window_s:g}' if now - start >= self.window_s \
+                    else f'{now - start:.1f}'
                 if suppressed and what in self._said:
                     self.logger.info(f'{suppressed} more {what} line(s) in '
-                                     f'{self.window_s:g} s not shown; the last: {last}')
+                                     f'{span} s not shown; the last: {last}')
                 elif suppressed:
                     self.logger.warning(f'dropped {suppressed} more {what}(s) in '
-                                        f'{self.window_s:g} s; the last: {last}')
+                                        f'{span} s; the last: {last}')
+
+    def close(self):
+        """Report what every open window counted (the node is shutting down)."""
+        self.flush(final=True)

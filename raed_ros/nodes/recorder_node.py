@@ -175,6 +175,7 @@ class RecorderNode(Node):
         self._imports.start()
         self.types = {}
         self.subscriptions_ = []
+        self.pending = {}  # fully qualified topic -> [(bytes, received_ns)] the executor took
         self.takers = []   # (subscription, fully qualified topic)
         self.camera_taker = None
         self.recorded = recorded
@@ -217,9 +218,10 @@ class RecorderNode(Node):
         ``match_wait_s`` are logged and the commands subscribed anyway.
         """
         def matched():
+            self.record_queued()   # what came meanwhile, taken with its receive time
             return all(s.get_publisher_count() > 0 for s in self.subscriptions_)
-        if not runtime.spin_until(executor, matched, stop, self.params['match_wait_s'],
-                                  self.subscriptions_) and not stop:
+        if not runtime.spin_until(executor, matched, stop,
+                                  self.params['match_wait_s']) and not stop:
             lonely = [s.topic_name for s in self.subscriptions_ if not s.get_publisher_count()]
             self.get_logger().warning(f'no publisher yet on {lonely} after '
                                       f'{self.params["match_wait_s"]} s; recording anyway')
@@ -254,11 +256,13 @@ class RecorderNode(Node):
             resolved.to_parameters())})
 
     def _callback(self, name):
-        def record(data):   # the executor's path, while waiting for publishers
-            if name == self.camera_taker_name():
-                self._write_frames([(data, 0)])
-            else:
-                self._write(name, [(data, 0)])
+        def record(data, info):
+            # The executor's path (its spin_once for the QoS events and parameter
+            # services can take a message): queued with the middleware's receive
+            # time for record_queued, so every message is stamped on one clock and
+            # the camera filter sees it in the same order as one taken directly.
+            self.pending.setdefault(name, []).append(
+                (data, info.get('received_timestamp') or time.time_ns()))
         return record
 
     def camera_taker_name(self):
@@ -271,9 +275,16 @@ class RecorderNode(Node):
 
         The camera's queue is taken first and written last: every command and
         result received before one of its frames is then known to the camera
-        filter when it decides on that frame.
+        filter when it decides on that frame. The filter is told them in the
+        order they were received, across topics: taken topic by topic, an
+        episode's observation could reach it before its command.
         """
-        frames = []
+        events = []
+        pending, self.pending = self.pending, {}
+        for name, batch in pending.items():
+            if name != self.camera_taker_name():
+                events += self._write(name, batch)
+        frames = pending.get(self.camera_taker_name(), [])
         if self.camera_taker is not None:
             while True:
                 batch = runtime.take_batch(self.camera_taker[0], TAKE_ROUND)
@@ -288,12 +299,19 @@ class RecorderNode(Node):
                 if len(batch) < TAKE_ROUND:
                     active.remove(taker)
                 if batch:
-                    self._write(name, batch)
+                    events += self._write(name, batch)
+        if self.camera is not None:
+            self.camera.tell([told for event in events for told in window_events(*event)])
         if frames:
             self._write_frames(frames)
 
     def _write(self, name, batch):
-        """Write ``[(bytes, received_ns)]`` of topic ``name``; 0 stamps are now."""
+        """
+        Write ``[(bytes, received_ns)]`` of topic ``name``; 0 stamps are now.
+
+        Return what the camera filter is to be told of it: ``[(received_ns,
+        role, bytes)]`` (none for a topic that opens or closes no window).
+        """
         if name not in self.bag.connections:
             self._add_connection(name)
         now = time.time_ns()
@@ -301,24 +319,7 @@ class RecorderNode(Node):
         self.bag.write_batch(name, stamped)
         self.received += len(batch)
         role = self.windows.get(name)
-        if role is not None:
-            self._tell_camera(role, stamped)
-
-    def _tell_camera(self, role, stamped):
-        """Open (command) or close (observation, failure) the camera filter's windows."""
-        for received_ns, data in stamped:
-            try:
-                if role == 'failure':
-                    ids = failed_episodes(data)
-                else:
-                    ids = [bag_messages.header_stamp_id(data)]
-            except ValueError:
-                continue     # the analysis reports undecodable messages; a frame filter not
-            for episode_id in ids:
-                if role == 'command':
-                    self.camera.command(episode_id, received_ns)
-                else:
-                    self.camera.finished(episode_id, received_ns)
+        return [] if role is None else [(stamp, role, data) for stamp, data in stamped]
 
     def _write_frames(self, batch):
         """Write the camera frames of ``[(bytes, received_ns)]`` that the filter keeps."""
@@ -355,6 +356,22 @@ class RecorderNode(Node):
         self.get_logger().info(f'bag closed: {self.received} message(s), recorder CPU '
                                f'{time.process_time():.2f} s{camera}; '
                                + ', '.join(f'{t} {n}' for t, n in self.bag.counts.items()))
+
+
+def window_events(received_ns, role, data):
+    """
+    Return the camera filter's events of one message: ``[(received_ns, kind, episode)]``.
+
+    A command opens its episode's window; an observation or a failure naming
+    episodes closes theirs. An undecodable message gives none (the analysis
+    reports it; a frame filter need not).
+    """
+    try:
+        ids = failed_episodes(data) if role == 'failure' else [bag_messages.header_stamp_id(data)]
+    except ValueError:
+        return []
+    kind = 'command' if role == 'command' else 'finished'
+    return [(received_ns, kind, episode_id) for episode_id in ids]
 
 
 def failed_episodes(data):

@@ -146,6 +146,11 @@ def create_or_refuse(factory, *args):
 
 def finish(node, executor):
     """Destroy the node and shut rclpy down, tolerating a context already shut down."""
+    from raed_ros.nodes import droplog
+    try:
+        droplog.close_all()   # the drops counted in windows not yet over
+    except Exception as error:   # noqa: B902 - a logger already gone must not stop the shutdown
+        print(f'drop counts at shutdown: {error}', file=sys.stderr)
     executor.remove_node(node)
     node.destroy_node()
     if rclpy.ok():
