@@ -28,7 +28,7 @@ def test_training_precision_reports_the_fast_paths_dtype(tmp_path):
     forced = make_representation('raed', 'air_hockey', TrainingConfig(
         device='cpu', fast_dtype='float32', threads=1), seed=0)
     precision = recorder.training_precision(forced, cpuinfo_path=cpuinfo)
-    assert precision == {'device': 'cpu', 'dtype': 'float32', 'threads': 1,
+    assert precision == {'device': 'cpu', 'dtype': 'float32', 'threads': 1, 'micro_batch': 32,
                          'cpu_model': 'Intel(R) Xeon(R) Platinum 8480C', 'cpu_bf16': 'amx',
                          'torch': torch.__version__}
     chosen = make_representation('ae', 'air_hockey', TrainingConfig(

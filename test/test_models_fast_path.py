@@ -69,3 +69,37 @@ def test_bfloat16_fast_path_follows_the_plain_loss_curve():
     fast, _, dtype = curves('raed', max_epochs=3, fast_path=True, fast_dtype='bfloat16')
     assert dtype == 'bfloat16'
     np.testing.assert_allclose(fast, plain, rtol=BFLOAT16_TOLERANCE)
+
+
+@pytest.mark.parametrize('method', ['ae', 'raed', 'raed-kl'])
+def test_a_batch_trained_in_parts_follows_the_whole_batch(method):
+    # The gradient of a batch is summed over its parts: the same training up to rounding.
+    whole, whole_bds, _ = curves(method, fast_path=True, fast_dtype='float32')
+    parts, parts_bds, _ = curves(method, fast_path=True, fast_dtype='float32', micro_batch=5)
+    assert whole[-1] < 0.8 * whole[0]
+    if method == 'raed-kl':   # its latent noise is drawn per part: another stream of draws
+        assert parts[-1] < 0.8 * parts[0]
+        np.testing.assert_allclose(parts, whole, rtol=0.1)
+        return
+    np.testing.assert_allclose(parts, whole, rtol=FLOAT32_TOLERANCE)
+    np.testing.assert_allclose(parts_bds, whole_bds, rtol=1e-2, atol=1e-3)
+
+
+def test_the_fast_path_splits_only_batches_wider_than_the_cache():
+    from raed_ros.models import training
+    assert training.micro_batch_size(256, 8192) == 256                  # Table 2's AE
+    assert training.micro_batch_size(256, 49_000) == 256                # Table 3's AE
+    assert training.micro_batch_size(256, 196_000) == 64                # Table 2's RAED
+    assert training.micro_batch_size(256, 294_000) == 32                # RAED-LARGE
+    assert training.micro_batch_size(256, 10 ** 7) == training.MIN_PART
+    assert training.micro_batch_size(8, 10 ** 7) == 8
+    fast = make_representation('raed', 'object_arrangement', TrainingConfig(device='cpu'))
+    plain = make_representation('raed', 'object_arrangement',
+                                TrainingConfig(device='cpu', fast_path=False))
+    given = make_representation('raed', 'object_arrangement',
+                                TrainingConfig(device='cpu', micro_batch=100))
+    assert (fast.micro_batch, plain.micro_batch, given.micro_batch) == (64, 256, 100)
+    assert make_representation('ae', 'air_hockey', TrainingConfig(device='cpu')).micro_batch \
+        == 256
+    with pytest.raises(ValueError, match='training.micro_batch'):
+        TrainingConfig(micro_batch=0)

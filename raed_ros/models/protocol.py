@@ -101,12 +101,13 @@ def missing_methods(learner, names=SEARCH_METHODS):
 
 def precision(learner, last_fit=None):
     """
-    Return how ``learner`` computes: ``{'device', 'dtype', 'threads'}`` (summary.json).
+    Return how ``learner`` computes: ``{'device', 'dtype', 'threads', 'micro_batch'}``.
 
     The protocol's optional part: a learner with a ``precision(last_fit)``
     method says it (the networks: their device, the dtype their last fit
-    trained in, torch threads); for any other the three are None.
+    trained in, torch threads, samples per forward / backward part of a batch);
+    for any other they are None (summary.json).
     """
     describe = getattr(learner, 'precision', None)
     values = dict(describe(last_fit)) if callable(describe) else {}
-    return {key: values.get(key) for key in ('device', 'dtype', 'threads')}
+    return {key: values.get(key) for key in ('device', 'dtype', 'threads', 'micro_batch')}

@@ -102,6 +102,41 @@ class NetworkRepresentation:
         self.optimizer = torch.optim.Adam(
             list(self.encoder.parameters()) + list(self.decoder.parameters()),
             lr=self.config.learning_rate, betas=tuple(self.config.adam_betas))
+        self.micro_batch = self._micro_batch()
+
+    def _micro_batch(self):
+        """Return the samples per forward / backward part of a training batch."""
+        config = self.config
+        if config.micro_batch is not None:
+            return min(config.micro_batch, config.batch_size)
+        if not config.fast_path or self.device.type != 'cpu':
+            return config.batch_size     # a GPU wants the whole batch at once
+        return training.micro_batch_size(config.batch_size, self._widest_output_bytes())
+
+    @torch.no_grad()
+    def _widest_output_bytes(self):
+        """Return the float32 bytes per sample of the networks' widest layer output."""
+        widest = [0]
+
+        def hook(module, inputs, output):
+            widest[0] = max(widest[0], output[0].numel() * 4)
+
+        modules = [module for network in (self.encoder, self.decoder)
+                   for module in network.modules() if not list(module.children())]
+        handles = [module.register_forward_hook(hook) for module in modules]
+        try:
+            if self.uses_controllers:
+                inputs = torch.zeros(1, self.architecture.controller_dim, device=self.device)
+            else:
+                inputs = torch.zeros((1, 1) + paper.OBSERVATION_SHAPE, device=self.device)
+            self.encoder.eval()
+            z, _ = self._latent(inputs, sample=False)
+            self.decoder.eval()
+            self.decoder(z)
+        finally:
+            for handle in handles:
+                handle.remove()
+        return widest[0]
 
     def _networks(self, architecture):
         """Return the untrained ``(encoder, decoder)`` of this method."""
@@ -216,13 +251,16 @@ class NetworkRepresentation:
         self.decoder.train()
         total = torch.zeros((), device=self.device)
         for idx in training.batches(order, self.config.batch_size):
-            with torch.autocast(self.device.type, dtype=dtype or torch.bfloat16,
-                                enabled=dtype is not None):
-                loss, _ = self._losses(inputs[idx], images[idx], sample=True)
             self.optimizer.zero_grad(set_to_none=True)
-            loss.mean().backward()
+            # The batch's mean loss, its gradient summed over parts (one part: the
+            # whole batch, as the paper's code would run it).
+            for part in training.batches(idx, self.micro_batch):
+                with torch.autocast(self.device.type, dtype=dtype or torch.bfloat16,
+                                    enabled=dtype is not None):
+                    loss, _ = self._losses(inputs[part], images[part], sample=True)
+                (loss.mean() if len(part) == len(idx) else loss.sum() / len(idx)).backward()
+                total += loss.detach().sum()
             self.optimizer.step()
-            total += loss.detach().sum()
         return float(total) / len(order)
 
     @torch.no_grad()
@@ -341,7 +379,7 @@ class NetworkRepresentation:
 
     def precision(self, last_fit=None):
         """
-        Return how the network computes: device, dtype, torch threads (summary.json).
+        Return how the network computes: device, dtype, threads, micro-batch (summary.json).
 
         The dtype is the one the last fit reported (the fast path picks bfloat16
         by itself on AMX / AVX512-BF16 CPUs and CUDA), or the one it would pick
@@ -353,7 +391,8 @@ class NetworkRepresentation:
             chosen = autocast_dtype(self.config, self.device)
             dtype = 'float32' if chosen is None else str(chosen).replace('torch.', '')
         return {'device': str(self.device), 'dtype': dtype,
-                'threads': int(self.config.threads or torch.get_num_threads())}
+                'threads': int(self.config.threads or torch.get_num_threads()),
+                'micro_batch': int(self.micro_batch)}
 
     @classmethod
     def load(cls, path, device=None):

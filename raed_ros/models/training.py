@@ -91,6 +91,34 @@ def should_stop(train_losses, val_losses, window):
     return val_losses[-1] > running_mean and train_losses[-1] < train_losses[0]
 
 
+# A batch is split into parts when its widest layer output (float32, forward and gradient)
+# would be more than SPLIT_ABOVE_BYTES, into parts of at most PART_BYTES. Measured with
+# raed bench train on a 2-core AMD EPYC (AVX2): Table 2's RAED, whose 40 x 35 x 35 layer is
+# 50 MB at batch 256, trains an epoch in 7.8 s in parts of 64 against 11.2 s whole (Table
+# 3's RAED-LARGE, 60 channels: 20-23 s in parts of 32 against 26-32 s); the AEs, 2-12 MB,
+# lose (parts of 64: 2.4 -> 2.8 s, Table 2), their small layers cost per call, not per byte.
+SPLIT_ABOVE_BYTES = 32 * 2 ** 20
+PART_BYTES = 16 * 2 ** 20
+MIN_PART = 16
+
+
+def micro_batch_size(batch_size, widest_output_bytes):
+    """
+    Return the samples per forward / backward part of a batch (the fast path's choice).
+
+    Every layer output of a part is then read back (its activation, its gradient)
+    while it is still in the CPU's cache, instead of from memory: a 256-sample
+    batch of the RAED decoders is several times the cache. The result depends on
+    the network only, never on timing, so a seed gives the same training.
+    """
+    if batch_size * widest_output_bytes <= SPLIT_ABOVE_BYTES:
+        return batch_size
+    part = MIN_PART
+    while part * 2 * widest_output_bytes <= PART_BYTES and part * 2 < batch_size:
+        part *= 2
+    return min(part, batch_size)
+
+
 def batches(indices, batch_size):
     """Yield consecutive slices of ``indices`` of ``batch_size`` (the last may be short)."""
     for start in range(0, len(indices), batch_size):

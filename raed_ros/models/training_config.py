@@ -60,6 +60,11 @@ class TrainingConfig:
     # computes bfloat16 natively (CUDA; CPUs with AMX or AVX512-BF16), bfloat16 autocast.
     fast_path: bool = True
     fast_dtype: str = 'auto'                  # 'auto' | 'bfloat16' | 'float32' (forces it)
+    # Samples per forward / backward pass inside a batch: the batch's gradient is summed
+    # over these parts before Adam's step, so Table 4's batch of 256 is unchanged (up to
+    # float rounding). None: the fast path's choice on a CPU, parts whose widest layer
+    # output fits the cache (training.micro_batch_size); the whole batch otherwise.
+    micro_batch: Optional[int] = None
     # encode / predict work in chunks of this size, in float32 and eval mode, so that a
     # sample's BD never depends on which other samples are passed with it.
     inference_chunk: int = 1024
@@ -111,6 +116,9 @@ def validate(config):
              'device', f'must be one of {DEVICES} or cuda:N, got {config.device!r}')
     _require(config.fast_dtype in FAST_DTYPES,
              'fast_dtype', f'must be one of {FAST_DTYPES}, got {config.fast_dtype!r}')
+    _require(config.micro_batch is None
+             or (_is_int(config.micro_batch) and config.micro_batch >= 1),
+             'micro_batch', f'must be None or an integer >= 1, got {config.micro_batch!r}')
     _require(_is_int(config.inference_chunk) and config.inference_chunk >= 1,
              'inference_chunk', f'must be an integer >= 1, got {config.inference_chunk!r}')
     _require(config.threads is None or (_is_int(config.threads) and config.threads >= 1),

@@ -55,6 +55,8 @@ RUN_CONFIG = {
     'training.fast_path': 'channels-last convolutions and, where the hardware has it, '
                           'bfloat16 autocast',
     'training.fast_dtype': "the fast path's dtype: auto | bfloat16 | float32",
+    'training.micro_batch': 'samples per forward / backward part of a batch (its gradient '
+                            "is summed over them); null: the fast path's choice",
     'training.inference_chunk': 'encode / predict in chunks of this many samples',
     'training.threads': "torch CPU threads while fitting and encoding; null: torch's "
                         'setting',
