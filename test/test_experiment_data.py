@@ -93,9 +93,14 @@ def test_the_data_folder_alone_rebuilds_the_same_tables(tmp_path):
     # Converged: rep 0 settled at 30, reps 1 and 2 still rise 1% per iteration.
     assert '| 1 / 3 |' in text
     assert 'bfloat16, 1 torch thread(s), Intel(R) Xeon(R) Platinum 8480C' in text
-    assert '| Fig. 3b: "stable variance scores" | RAED | diversity | flat |' in text
+    assert '| Fig. 3b: "stable variance scores" | RAED | diversity | stable |' in text
+    raed_claim = next(line for line in text.splitlines() if 'stable variance' in line)
+    assert raed_claim.endswith('| stable | reproduced | 3 / 9: not all converged |')
     ae_claim = next(line for line in text.splitlines() if 'decreasing trends' in line)
-    assert ae_claim.endswith('| falling | reproduced |')
+    assert ae_claim.endswith('| falling | reproduced | 3 / 9: not all converged |')
+    # Both methods' repetition r ran with seed r: the ratio at p = 1 is paired.
+    assert 'RAED / AE diversity at p = 1 (ratio of the means): ' in text
+    assert 'paired by repetition (the methods share their seeds), 3 + 3 runs' in text
 
 
 def test_rows_carry_convergence_from_metrics_when_the_summary_lacks_it(tmp_path):

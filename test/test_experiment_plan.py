@@ -1,4 +1,4 @@
-"""The sweep plan: distinct, stable seeds and clear errors for bad input."""
+"""The sweep plan: paired, stable seeds, the older rule kept, clear errors for bad input."""
 
 import argparse
 
@@ -9,7 +9,7 @@ from raed_ros import paper
 from raed_ros.experiment import plan, sweep
 
 
-def test_every_run_has_its_own_name_and_seeds_are_paired_across_levels():
+def test_every_run_has_its_own_name_and_seeds_are_paired_across_levels_and_methods():
     jobs = []
     for scenario in paper.SCENARIOS:
         jobs += plan.make_plan(scenario, paper.METHODS, plan.DEFAULT_LEVELS, plan.DEFAULT_REPS)
@@ -17,11 +17,26 @@ def test_every_run_has_its_own_name_and_seeds_are_paired_across_levels():
     assert len(jobs) == 2 * per_scenario
     first = jobs[:per_scenario]
     assert len({j.name for j in first}) == per_scenario
-    # One seed per (method, rep), the same at every level; distinct otherwise.
-    assert plan.is_paired(first)
-    assert len({j.seed for j in first}) == len(paper.METHODS) * plan.DEFAULT_REPS
+    # One seed per repetition, the same for every method at every level.
+    assert plan.is_paired(first) and plan.is_paired_across_methods(first)
+    assert {j.rep: j.seed for j in first} == {rep: rep for rep in range(plan.DEFAULT_REPS)}
     for job in first:
-        assert job.seed == plan.seed_for(job.method, 0.0, job.rep)
+        assert job.seed == plan.seed_for(job.method, 0.0, job.rep) == job.rep
+    assert plan.seed_for('ae', 1.0, 3) == plan.seed_for('raed', 0.0, 3) == 3
+
+
+def test_the_older_per_method_rule_keeps_its_seeds():
+    # Sweeps made before the paired rule: AE's reps 0-4, RAED's 100-104, paired across
+    # levels only; --base-seed adds to either rule.
+    jobs = plan.make_plan('air_hockey', ('ae', 'raed'), (0.0, 1.0), 5, base_seed=2,
+                          seed_rule=plan.LEGACY_SEED_RULE)
+    seeds = {(j.method, j.rep): j.seed for j in jobs}
+    assert [seeds[('ae', r)] for r in range(5)] == [2, 3, 4, 5, 6]
+    assert [seeds[('raed', r)] for r in range(5)] == [102, 103, 104, 105, 106]
+    assert plan.is_paired(jobs) and not plan.is_paired_across_methods(jobs)
+    assert plan.seed_for('raed', 0.5, 1, rule=plan.LEGACY_SEED_RULE) == 1 + plan.MAX_REPS
+    with pytest.raises(ValueError, match='seed rule: unknown'):
+        plan.seed_for('ae', 0.5, 1, rule='per-level')
 
 
 def test_paired_runs_share_population_and_variation_but_not_distractions():
@@ -49,7 +64,7 @@ def test_seed_does_not_depend_on_the_rest_of_the_sweep():
                            base_seed=7)
     by_name = {j.name: j.seed for j in large}
     assert all(by_name[j.name] == j.seed for j in small)
-    assert small[0].seed == plan.seed_for('raed', 1.0, 0, base_seed=7)
+    assert small[0].seed == plan.seed_for('raed', 1.0, 0, base_seed=7) == 7
     assert plan.seed_for('raed', 1.0, 0, base_seed=8) == small[0].seed + 1
 
 
@@ -115,3 +130,67 @@ def test_graph_runs_get_their_own_namespace_and_log_dir(tmp_path):
     assert tasks[1].env['OMP_NUM_THREADS'] == str(threads)
     written = (tmp_path / 'out' / 'configs' / 'raed-lin_p0.500_rep0.yaml').read_text()
     assert 'method: raed-lin' in written and f'seed: {jobs[1].seed}' in written
+
+
+def _seed_args(out, config, methods='ae,raed', extra=()):
+    return _parse(['--scenario', 'air_hockey', '--config', str(config), '--methods', methods,
+                   '--stochasticity', '0,1', '--reps', '2', '--out', str(out), '--jobs', '1',
+                   *extra])
+
+
+def _config_seed(out, name):
+    line = next(line for line in (out / 'configs' / f'{name}.yaml').read_text().splitlines()
+                if line.strip().startswith('seed:'))
+    return int(line.split(':')[1])
+
+
+def test_a_new_sweep_records_the_paired_rule_and_an_older_one_keeps_its_seeds(tmp_path):
+    import json
+    config = tmp_path / 'tiny.yaml'
+    config.write_text('/**:\n  ros__parameters:\n    aurora:\n      iterations: 3\n')
+    # A new folder: paired seeds, the rule recorded before any config is written; a
+    # dry run records nothing.
+    new = tmp_path / 'new'
+    jobs, *_ = sweep.build_tasks(_seed_args(new, config, extra=('--dry-run',)))
+    assert not new.exists() and {j.seed for j in jobs} == {0, 1}
+    jobs, *_ = sweep.build_tasks(_seed_args(new, config))
+    recorded = json.loads((new / 'sweep.json').read_text())
+    assert recorded == {'sessions': [], 'seed_rule': 'paired'}
+    assert _config_seed(new, 'raed_p1.000_rep1') == _config_seed(new, 'ae_p0.000_rep1') == 1
+    # Widened later by a method: still paired.
+    jobs, *_ = sweep.build_tasks(_seed_args(new, config, 'ae,raed,raed-lin'))
+    assert plan.is_paired_across_methods(jobs)
+    # A folder made by the older code: configs (per-method seeds), a sweep.json of
+    # sessions only. Resuming it keeps its seeds and records its rule.
+    old = tmp_path / 'old'
+    legacy = plan.make_plan('air_hockey', ('ae', 'raed'), (0.0, 1.0), 2,
+                            seed_rule=plan.LEGACY_SEED_RULE)
+    from raed_ros.experiment import runs
+    for job in legacy[:3]:  # an interrupted sweep: not every config written yet
+        runs.write_config(runs.job_config(job, config, {}), old / 'configs' / f'{job.name}.yaml')
+    (old / 'sweep.json').write_text(json.dumps({'sessions': []}))
+    assert sweep.seed_rule(old) == plan.LEGACY_SEED_RULE
+    jobs, tasks, *_ = sweep.build_tasks(_seed_args(old, config))
+    assert {j.name: j.seed for j in jobs} == {j.name: j.seed for j in legacy}
+    assert _config_seed(old, 'raed_p1.000_rep1') == 101 and len(tasks) == 8
+    assert json.loads((old / 'sweep.json').read_text())['seed_rule'] == 'per-method'
+    # Runs without configs tell it as well; an unknown recorded rule is refused.
+    bare = tmp_path / 'bare'
+    (bare / 'runs' / 'ae_p0.000_rep0').mkdir(parents=True)
+    assert sweep.seed_rule(bare) == plan.LEGACY_SEED_RULE
+    assert sweep.seed_rule(tmp_path / 'none') == plan.SEED_RULE
+    (bare / 'sweep.json').write_text(json.dumps({'sessions': [], 'seed_rule': 'per-level'}))
+    with pytest.raises(ValueError, match="unknown seed_rule 'per-level'"):
+        sweep.seed_rule(bare)
+
+
+def test_a_config_that_would_get_another_seed_is_refused_not_rerun(tmp_path):
+    import json
+    config = tmp_path / 'tiny.yaml'
+    config.write_text('/**:\n  ros__parameters:\n    aurora:\n      iterations: 3\n')
+    out = tmp_path / 'out'
+    sweep.build_tasks(_seed_args(out, config))
+    # Someone edits the recorded rule: the configs written under the other one stand.
+    (out / 'sweep.json').write_text(json.dumps({'sessions': [], 'seed_rule': 'per-method'}))
+    with pytest.raises(ValueError, match=r'other settings \(seed\)'):
+        sweep.build_tasks(_seed_args(out, config))

@@ -203,7 +203,9 @@ def test_a_plugins_learner_and_kind_run_in_process_and_are_chosen_everywhere(toy
     from raed_ros import paper
     assert TOY_METHOD not in paper.METHODS
     assert plan.parse_methods(f'raed,{TOY_METHOD}') == ('raed', TOY_METHOD)
-    assert plan.seed_for(TOY_METHOD, 0.5, 1) == 1 + plan.MAX_REPS * len(paper.METHODS)
+    assert plan.seed_for(TOY_METHOD, 0.5, 1) == 1
+    assert plan.seed_for(TOY_METHOD, 0.5, 1, rule=plan.LEGACY_SEED_RULE) == (
+        1 + plan.MAX_REPS * len(paper.METHODS))
     import argparse
     parser = argparse.ArgumentParser()
     analyze.add_arguments(parser)

@@ -2,20 +2,34 @@
 The sweep plan: every (method, stochasticity level, repetition) of one scenario.
 
 Each run's seed comes from a fixed formula (:func:`seed_for`) that depends only
-on the method's name and the repetition, never on which other methods or levels
-are in the sweep. So a sweep can be widened later (another method, another
-level) in the same output directory and the runs already there stay valid, and
-any run can be repeated alone from its row in summary.csv.
+on the repetition (and, under the older rule, the method's name), never on which
+other methods or levels are in the sweep. So a sweep can be widened later
+(another method, another level) in the same output directory and the runs
+already there stay valid, and any run can be repeated alone from its row in
+summary.csv.
 
-Seeds are *paired* across levels: a method's repetition r runs with
-the same seed at every stochasticity level, so its initial population, its
+Seeds are *paired* across levels and methods (the ``paired`` rule,
+:data:`SEED_RULE`): repetition r runs with seed ``base + r`` for every method at
+every stochasticity level. Across levels, a method's initial population, its
 variation stream and its network's initialisation are the same at p = 0 and
-p = 1, and the curves over p compare like with like. The distraction draws
-differ by p as they should: each episode's draw is keyed by (seed, episode id)
-and is a distraction iff its first uniform u < p (``draw_distraction``), so the
-episodes distracted at a lower level are a subset of those at a higher one, with
-the same random puck / force when both have one (common random numbers). The
-runs diverge from the first distracted episode on, through what AURORA keeps.
+p = 1, and the curves over p compare like with like. Across methods, AE's and
+RAED's repetition r start from the same initial population and see the same
+distraction draws, so a comparison of the two at one level is paired by
+repetition (:func:`raed_ros.experiment.trend.ratio_interval`). The distraction
+draws differ by p as they should: each episode's draw is keyed by (seed, episode
+id) and is a distraction iff its first uniform u < p (``draw_distraction``), so
+the episodes distracted at a lower level are a subset of those at a higher one,
+with the same random puck / force when both have one (common random numbers).
+The runs diverge from the first distracted episode on, through what AURORA
+keeps.
+
+Sweeps made before that rule used the ``per-method`` rule
+(:data:`LEGACY_SEED_RULE`): ``base + r + MAX_REPS * method index``, paired across
+levels only. A sweep folder records its rule in ``sweep.json`` (``seed_rule``);
+a folder with runs or configs but no recorded rule was made by the older rule,
+and resuming or widening it keeps that rule (:func:`raed_ros.experiment.sweep.seed_rule`),
+so no run of it is ever re-run with another seed. ``--base-seed`` is added to
+every seed under either rule.
 """
 
 import dataclasses
@@ -30,6 +44,12 @@ LEVEL_RESOLUTION = 1000
 MAX_REPS = 100
 DEFAULT_LEVELS = (0.0, 0.25, 0.5, 0.75, 1.0)  # Fig. 3 / Fig. 6 x-axis
 DEFAULT_REPS = 5                               # Sec. 4.3: "5 repetitions of each evaluation"
+# How a run's seed is drawn (seed_for): 'paired' (base + rep, the same for every method
+# and level; new sweeps) or 'per-method' (base + rep + MAX_REPS * method index, paired
+# across levels only; sweeps made before the paired rule, which keep it when resumed).
+SEED_RULE = 'paired'
+LEGACY_SEED_RULE = 'per-method'
+SEED_RULES = (SEED_RULE, LEGACY_SEED_RULE)
 # The methods each scenario was evaluated with in the paper (Sec. 4.4: RAED-KLPENALTY
 # is omitted from the air-hockey task); any registered learner (raed_ros.models.registry)
 # may be given in either.
@@ -58,22 +78,29 @@ def level_key(level):
     return int(round(float(level) * LEVEL_RESOLUTION))
 
 
-def seed_for(method, level, rep, base_seed=0):
+def seed_for(method, level, rep, base_seed=0, rule=SEED_RULE):
     """
     Return the seed of run (method, level, rep): the same at every level.
 
-    ``base + rep + MAX_REPS * method_index`` with ``method_index`` the method's
+    Under the ``paired`` rule (the default) ``base + rep``: the same for every
+    method too, so repetition r of AE and of RAED share their initial population
+    and distraction draws. Under the ``per-method`` rule of older sweeps
+    ``base + rep + MAX_REPS * method_index``, with ``method_index`` the method's
     position in :data:`~raed_ros.models.registry.LEARNERS` (the paper's four
-    first, in ``paper.METHODS`` order; a plugin's learner after them, in the
-    order the plugins register): distinct for every (method, rep), paired
-    across levels (the module's docstring says why) and stable when the sweep
-    grows. The level is checked but does not enter.
+    first, in ``paper.METHODS`` order; a plugin's learner after them): distinct
+    for every (method, rep). Both are paired across levels (the module's
+    docstring says why) and stable when the sweep grows. The level and method are
+    checked under either rule.
     """
     if not 0 <= level_key(level) <= LEVEL_RESOLUTION:
         raise ValueError(f'level: must be in [0, 1], got {level!r}')
     LEARNERS.check(method, '--methods')
-    method_index = list(LEARNERS).index(method)
-    return int(base_seed + rep + MAX_REPS * method_index)
+    if rule == SEED_RULE:
+        return int(base_seed + rep)
+    if rule == LEGACY_SEED_RULE:
+        method_index = list(LEARNERS).index(method)
+        return int(base_seed + rep + MAX_REPS * method_index)
+    raise ValueError(f'seed rule: unknown {rule!r}; expected one of {", ".join(SEED_RULES)}')
 
 
 def is_paired(jobs):
@@ -81,6 +108,14 @@ def is_paired(jobs):
     seeds = {}
     for job in jobs:
         seeds.setdefault((job.method, job.rep), set()).add(job.seed)
+    return all(len(s) == 1 for s in seeds.values())
+
+
+def is_paired_across_methods(jobs):
+    """Tell whether every repetition of ``jobs`` has one seed for all its methods and levels."""
+    seeds = {}
+    for job in jobs:
+        seeds.setdefault(job.rep, set()).add(job.seed)
     return all(len(s) == 1 for s in seeds.values())
 
 
@@ -121,8 +156,13 @@ def parse_levels(text):
     return tuple(k / LEVEL_RESOLUTION for k in sorted(keys))
 
 
-def make_plan(scenario, methods, levels, reps, base_seed=0):
-    """Return the jobs of a sweep, repetition-major so a partial sweep covers every cell."""
+def make_plan(scenario, methods, levels, reps, base_seed=0, seed_rule=SEED_RULE):
+    """
+    Return the jobs of a sweep, repetition-major so a partial sweep covers every cell.
+
+    ``seed_rule``: how the seeds are drawn (:func:`seed_for`); an existing sweep
+    folder's own rule when it is resumed (:func:`raed_ros.experiment.sweep.seed_rule`).
+    """
     if scenario not in paper.SCENARIOS:
         raise ValueError(f'--scenario: unknown {scenario!r}; expected one of '
                          f'{", ".join(paper.SCENARIOS)}')
@@ -135,5 +175,5 @@ def make_plan(scenario, methods, levels, reps, base_seed=0):
         for level in levels:
             for method in methods:
                 jobs.append(Job(scenario, method, level_key(level) / LEVEL_RESOLUTION, rep,
-                                seed_for(method, level, rep, base_seed)))
+                                seed_for(method, level, rep, base_seed, seed_rule)))
     return jobs

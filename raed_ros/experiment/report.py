@@ -279,15 +279,19 @@ def markdown(rows, figure_links, command=None, session_wall_s=None, jobs=1, iter
                                     'stay within 3% of their final value'
                                     if settled else '') + '):', cells_table(rows),
               'Trend over p per method (mean of the per-repetition least-squares slopes, '
-              'Student t 95% interval over repetitions; flat = the interval contains 0):',
+              'Student t intervals over repetitions; stable = the 90% interval of the change '
+              'over the p range (slope x range) lies within '
+              f'+-{trend.EQUIVALENCE_MARGIN:.0%} of the mean at the lowest p; falling / rising '
+              '= the 95% slope interval lies below / above 0; undecided otherwise):',
               trend.trends_table(rows)]
     stopping = stopping_table(rows, curves) if curves and settled else ''
     if stopping:
         parts += ['Had the runs stopped earlier (converged by the same 3% rule over the '
                   'last fifth of the shorter run; diversity and no-move as measured at that '
                   'iteration, median [q1, q3]):', stopping]
-    parts += ['The trends Sec. 4.4 states, judged by those intervals:',
-              trend.claims_table(rows),
+    ratio = trend.ratio_line(rows)
+    parts += ['The trends Sec. 4.4 states, judged by those tests:',
+              trend.claims_table(rows)] + ([ratio] if ratio else []) + [
               f'Cost of the full sweep at the measured speed (median run wall time per '
               f'iteration, plus {overhead_s:.1f} s measured process start / finish per run):',
               estimate_table(rows, jobs, iterations, overhead_s)]

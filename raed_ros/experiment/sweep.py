@@ -7,6 +7,10 @@ under ``OUT/figures/`` and ``OUT/report.md``. Calling it again with the same
 arguments skips finished runs and resumes unfinished ones from their
 checkpoint, so a sweep of hours can be stopped (Ctrl-C, SIGTERM) and continued.
 ``--report OUT`` only rebuilds the summary, figures and report of a sweep.
+
+Run seeds follow the sweep folder's seed rule (:mod:`raed_ros.experiment.plan`):
+recorded in ``OUT/sweep.json`` before the first config is written; a folder made
+before the rule was recorded keeps the older per-method seeds (:func:`seed_rule`).
 """
 
 import datetime
@@ -118,7 +122,9 @@ def build_tasks(args):
         raise ValueError('--scenario and --out are required (or --report OUT)')
     methods = plan.parse_methods(args.methods or ','.join(plan.PAPER_METHODS[args.scenario]))
     levels = plan.parse_levels(args.stochasticity)
-    jobs = plan.make_plan(args.scenario, methods, levels, args.reps, args.base_seed)
+    out = pathlib.Path(args.out)
+    rule = seed_rule(out)
+    jobs = plan.make_plan(args.scenario, methods, levels, args.reps, args.base_seed, rule)
     if args.jobs < 1:
         raise ValueError(f'--jobs: must be at least 1, got {args.jobs}')
     threads = args.threads or max(1, len(scheduler.usable_cores()) // args.jobs)
@@ -127,9 +133,10 @@ def build_tasks(args):
     overrides = _overrides(args)
     preset = pathlib.Path(args.config) if args.config else runs.preset_path(args.scenario,
                                                                             args.preset)
-    out = pathlib.Path(args.out)
     # Resolve every config before starting anything: a bad --set fails now, not at run 37.
     configs = [runs.job_config(job, preset, overrides) for job in jobs]
+    if not args.dry_run:
+        _record_seed_rule(out, rule)
     tasks, skipped, skipped_iterations = [], 0, 0
     for job, config in zip(jobs, configs):
         config_path = runs.write_config(config, out / 'configs' / f'{job.name}.yaml',
@@ -182,7 +189,7 @@ def run_sweep(args):
         return 0
     print(f'raed experiment: {len(jobs)} runs ({skipped} finished, '
           f'{sum("--resume" in t.command for t in tasks)} to resume), {args.jobs} at a time, '
-          f'out {out}', file=sys.stderr)
+          f'seeds by the {seed_rule(out)!r} rule, out {out}', file=sys.stderr)
     started = time.monotonic()
     session = {'argv': ['raed', 'experiment'] + sys.argv[2:] if _called_as_cli() else None,
                'started': datetime.datetime.now(datetime.timezone.utc).isoformat(),
@@ -231,6 +238,41 @@ def _code_version():
 
 def _called_as_cli():
     return len(sys.argv) > 1 and sys.argv[1] == 'experiment'
+
+
+def seed_rule(out):
+    """
+    Return the seed rule of sweep folder ``out`` (:data:`plan.SEED_RULES`).
+
+    The rule ``sweep.json`` records; else, for a folder that already holds
+    configs or runs (made before the rule was recorded), the older per-method
+    rule those were made with; else, for a new folder, :data:`plan.SEED_RULE`.
+    A run's config records its seed as well, and a config that would now get
+    another seed is refused (:func:`runs.write_config`), never re-run.
+    """
+    out = pathlib.Path(out)
+    path = out / 'sweep.json'
+    rule = json.loads(path.read_text()).get('seed_rule') if path.is_file() else None
+    if rule is not None:
+        if rule not in plan.SEED_RULES:
+            raise ValueError(f'{path}: unknown seed_rule {rule!r}; expected one of '
+                             f'{", ".join(plan.SEED_RULES)}')
+        return rule
+    configs, folder = out / 'configs', summary.runs_dir(out)
+    made = (configs.is_dir() and any(configs.glob('*.yaml'))) or (
+        folder.is_dir() and any(folder.iterdir()))
+    return plan.LEGACY_SEED_RULE if made else plan.SEED_RULE
+
+
+def _record_seed_rule(out, rule):
+    # Before the first config is written, so that a folder always says its rule.
+    path = out / 'sweep.json'
+    record = json.loads(path.read_text()) if path.is_file() else {'sessions': []}
+    if record.get('seed_rule') == rule:
+        return
+    record['seed_rule'] = rule
+    out.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(record, indent=2) + '\n')
 
 
 def _record_session(out, session):
