@@ -120,3 +120,21 @@ def test_output_bias_init_starts_sparse_images_at_their_mean():
             assert abs(1 / (1 + np.exp(-bias)) - mean) < 0.01
     mean_image_loss = np.square(sparse - sparse.mean()).sum((1, 2)).mean()
     assert first[True] < 1.5 * mean_image_loss < first[False]
+
+
+def test_a_long_fit_says_where_it_is(monkeypatch):
+    from raed_ros.models import representation
+    controllers, images = bars(32, seed=0)
+    rep = make_representation('raed', 'object_arrangement', dataclasses.replace(
+        CPU, max_epochs=3, early_stopping=False), seed=0, architecture=SMALL)
+    report = rep.fit(controllers, images)           # quiet by default
+    lines = []
+    rep.training_progress = lines.append
+    monkeypatch.setattr(representation, 'TRAINING_PROGRESS_S', 0.0)
+    report = rep.fit(controllers, images)
+    assert len(lines) == 3 and lines[0].startswith('training: epoch 1/3, train loss ')
+    assert f'{report.train_losses[-1]:.4g}' in lines[-1]
+    assert f'an epoch of {report.n_train} samples (early stopping: off)' in lines[-1]
+    monkeypatch.setattr(representation, 'TRAINING_PROGRESS_S', 3600.0)
+    rep.fit(controllers, images)
+    assert len(lines) == 3                           # none due within an hour

@@ -156,6 +156,9 @@ def run_iteration(search, recorder, evaluate, stop=None):
     if is_training_iteration(batch.iteration, search.config) and recorder.progress:
         print(f'iteration {batch.iteration}: training on the collection', file=sys.stderr,
               flush=True)
+        if hasattr(search.representation, 'training_progress'):   # the networks' fits
+            search.representation.training_progress = _say_training
+
     try:
         # The training inside tell cannot poll a flag: a signal raises in it.
         # The re-evaluation inside record stops the way its evaluator does.
@@ -170,6 +173,10 @@ def run_iteration(search, recorder, evaluate, stop=None):
     if recorder.should_checkpoint(search):
         recorder.checkpoint(search)
     return report
+
+
+def _say_training(line):
+    print(f'  {line}', file=sys.stderr, flush=True)
 
 
 def _with_defaults(parameters):

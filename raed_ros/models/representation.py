@@ -41,6 +41,7 @@ KL_BD_STREAM = 0x4B4C4244
 # Rounding of a renderer may leave a pixel a hair outside [0, 1]; such values are
 # clipped, anything further out is an error.
 PIXEL_SLACK = 1e-5
+TRAINING_PROGRESS_S = 30.0   # a fit says where it is this often (training_progress)
 
 
 class NetworkRepresentation:
@@ -81,6 +82,9 @@ class NetworkRepresentation:
         self.seed = int(seed)
         self.device = resolve_device(self.config)
         self.fits = 0
+        # Called with a line of progress every TRAINING_PROGRESS_S of a fit (None: quiet);
+        # a fit of Table 4 can run thousands of epochs (the runner sets it).
+        self.training_progress = None
         # One numpy Generator drives everything random: weight initialisation, the
         # split, the shuffling and (through a seeded torch.Generator) KL sampling.
         self._rng = np.random.default_rng(self.seed)
@@ -221,12 +225,21 @@ class NetworkRepresentation:
         val_tensor = torch.as_tensor(val_idx, device=self.device)
         train_losses, val_losses, epoch_seconds = [], [], []
         stopped = False
-        for _ in range(config.max_epochs):
+        said = started
+        for epoch in range(config.max_epochs):
             epoch_start = time.perf_counter()
             order = torch.as_tensor(self._rng.permutation(train_idx), device=self.device)
             train_losses.append(self._train_epoch(inputs, images, order, dtype))
             val_losses.append(self._validation_error(inputs, images, val_tensor, dtype))
             epoch_seconds.append(time.perf_counter() - epoch_start)
+            if self.training_progress is not None and \
+                    time.perf_counter() - said >= TRAINING_PROGRESS_S:
+                said = time.perf_counter()
+                self.training_progress(
+                    f'training: epoch {epoch + 1}/{config.max_epochs}, train loss '
+                    f'{train_losses[-1]:.4g}, validation error {val_losses[-1]:.4g}, '
+                    f'{epoch_seconds[-1]:.2f} s an epoch of {len(train_idx)} samples '
+                    f'(early stopping: {"on" if config.early_stopping else "off"})')
             if config.early_stopping and training.should_stop(
                     train_losses, val_losses, config.early_stopping_window):
                 stopped = True
