@@ -1,6 +1,6 @@
 # CPU preset, air_hockey: a documented reduction of Table 1 / Table 4 that trains
 # networks which learn, sized so the full sweep fits a 2-core CPU
-# (docs/AURORA.md "Presets", docs/RESULTS.md "Choosing the CPU preset").
+# (docs/AURORA.md "Presets", docs/investigations/cpu-preset.md).
 # Unchanged from the paper: batch of 256 new controllers, SBX / polynomial
 # mutation (Table 1), training first at iteration 10 then every 10, the
 # networks of Tables 2 / 3, Adam's betas (Table 4).
@@ -22,7 +22,7 @@
 # reached its target in 60 iterations (docs/AURORA.md, "L").
 # 180 iterations, not the arrangement's 60: at 60 most air-hockey runs had not
 # converged and RAED's diversity was still rising; at 180 three of four probe runs
-# converged (docs/RESULTS.md, "Investigation: three times the iterations"), and the
+# converged (docs/investigations/180-iterations.md), and the
 # sweep's price stays inside the 6 h a scenario sweep may take on 2 cores.
 /**:
   ros__parameters:

@@ -1,6 +1,6 @@
 # CPU preset, object_arrangement: a documented reduction of Table 1 / Table 4 that trains
 # networks which learn, sized so the full sweep fits a 2-core CPU
-# (docs/AURORA.md "Presets", docs/RESULTS.md "Choosing the CPU preset").
+# (docs/AURORA.md "Presets", docs/investigations/cpu-preset.md).
 # Unchanged from the paper: batch of 256 new controllers, SBX / polynomial
 # mutation (Table 1), training first at iteration 10 then every 10, the
 # networks of Tables 2 / 3, Adam's betas (Table 4).

@@ -31,8 +31,8 @@
       # Table 4 allows 5000 epochs on the whole collection; RAED-LARGE (Table 3) costs
       # ~9 ms per sample and epoch on one core here, so each training sees at most 512
       # samples for 5 epochs (~20 s). The CPU presets' recipe that learns within such a
-      # cap (config/cpu_air_hockey.yaml, docs/RESULTS.md): batch 32, lr 1e-3, the output
-      # bias started at the mean pixel, the cap as the stopping rule.
+      # cap (config/cpu_air_hockey.yaml, docs/investigations/cpu-preset.md): batch 32,
+      # lr 1e-3, the output bias started at the mean pixel, the cap as the stopping rule.
       max_epochs: 5
       max_train_samples: 512
       batch_size: 32

@@ -27,10 +27,19 @@ def _end_the_run(signum, _frame):
 
 
 def pytest_configure(config):
-    """Route SIGINT and SIGTERM to :func:`_end_the_run` (only the main thread may)."""
+    """
+    Route SIGINT and SIGTERM to :func:`_end_the_run` (only the main thread may).
+
+    Also where they arrive ignored: a suite started as a background job of a
+    non-interactive shell (``make test &``, a CI script) inherits SIGINT ignored,
+    and every child it starts would too (an ignored signal stays ignored across
+    exec; a handler does not), so each test that stops a child with SIGINT would
+    wait for it in vain.
+    """
     if threading.current_thread() is threading.main_thread():
         for signum in STOP_SIGNALS:
-            if signal.getsignal(signum) in (signal.SIG_DFL, signal.default_int_handler):
+            if signal.getsignal(signum) in (signal.SIG_DFL, signal.SIG_IGN,
+                                            signal.default_int_handler):
                 signal.signal(signum, _end_the_run)
 
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from raed_ros import cli
-from raed_ros.experiment import data, summary, sweep
+from raed_ros.experiment import data, report, summary, sweep
 from raed_ros.models import make_representation, TrainingConfig
 
 PRECISION = {'device': 'cpu', 'dtype': 'bfloat16', 'threads': 1,
@@ -121,23 +121,28 @@ def _blocks(page):
 
 @pytest.mark.slow
 def test_every_committed_sweep_rebuilds_its_block_of_results_md(tmp_path):
-    # docs/data/<sweep>/ is what backs docs/RESULTS.md's current blocks: rebuilt from the
-    # folder alone, each block is what the page holds, but for the behaviour figure (it
-    # needs the collections, which are not committed).
+    # docs/data/<sweep>/ is what backs the blocks of docs/RESULTS.md and
+    # docs/investigations/*.md: rebuilt from the folder alone into a copy of the page that
+    # holds it (at the same place under docs/, so its figure links are the same), each
+    # block is what the page holds, but for the behaviour figure (it needs the
+    # collections, which are not committed).
     import pathlib
     import shutil
     root = pathlib.Path(__file__).resolve().parents[1]
     folders = [f for f in sorted((root / 'docs' / 'data').iterdir())
                if (f / 'summary.csv').is_file() and (f / 'sweep.json').is_file()]
     assert folders, 'no committed sweep under docs/data'
-    committed = _blocks(root / 'docs' / 'RESULTS.md')
+    pages = report.block_pages(root / 'docs')
     for folder in folders:
+        assert folder.name in pages, f'{folder.name}: no page under docs/ holds its block'
+        committed = _blocks(pages[folder.name])
         copy = tmp_path / folder.name
         shutil.copytree(folder, copy)
-        page = tmp_path / 'RESULTS.md'
-        shutil.copy(root / 'docs' / 'RESULTS.md', page)
+        page = tmp_path / pages[folder.name].relative_to(root)
+        page.parent.mkdir(parents=True, exist_ok=True)
+        shutil.copy(pages[folder.name], page)
         assert cli.main(['experiment', '--report', str(copy), '--results', str(page),
-                         '--figures-to', str(tmp_path / 'figures' / folder.name),
+                         '--figures-to', str(tmp_path / 'docs' / 'figures' / folder.name),
                          '--block', folder.name]) == 0
         rebuilt = _blocks(page)[folder.name]
         behaviour = {'![trajectories]', '![positions]'}

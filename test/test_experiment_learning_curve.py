@@ -42,11 +42,12 @@ def assert_report_rebuilds_block(tool, block, rows_path, tmp_path):
 
 
 def test_the_committed_rows_give_the_committed_table():
-    # docs/RESULTS.md's learning-curve block is exactly the table of the committed rows.
+    # The learning-curve block (docs/investigations/cpu-preset.md) is exactly the table
+    # of the committed rows.
     import pathlib
     root = pathlib.Path(__file__).resolve().parents[1]
     rows = recorded.read_rows(root / 'docs' / 'data' / 'learning_curve' / 'rows.jsonl')
-    page = (root / 'docs' / 'RESULTS.md').read_text()
+    page = report.block_pages(root / 'docs')['learning_curve'].read_text()
     assert len(rows) == 48
     assert ('<!-- begin generated: learning_curve -->\n' + learning_curve.table(rows)
             + '\n<!-- end generated: learning_curve -->') in page

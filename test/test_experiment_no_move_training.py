@@ -5,7 +5,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from raed_ros.experiment import no_move_training, recorded
+from raed_ros.experiment import no_move_training, recorded, report
 from test_experiment_learning_curve import assert_report_rebuilds_block
 
 
@@ -74,7 +74,7 @@ def test_bad_arguments_are_refused_with_the_reason(capsys):
 def test_the_committed_rows_give_the_committed_table():
     root = pathlib.Path(__file__).resolve().parents[1]
     rows = recorded.read_rows(root / 'docs' / 'data' / 'no_move_training' / 'rows.jsonl')
-    page = (root / 'docs' / 'RESULTS.md').read_text()
+    page = report.block_pages(root / 'docs')['no_move_training'].read_text()
     assert {r['method'] for r in rows} == {'ae', 'raed', 'raed-lin'}
     assert ('<!-- begin generated: no_move_training -->\n' + no_move_training.table(rows)
             + '\n<!-- end generated: no_move_training -->') in page

@@ -12,8 +12,8 @@ larger cap would buy, without running AURORA again.
 ``--record FILE`` also appends each row, as a JSON line naming its run, to FILE
 (docs/data/learning_curve/rows.jsonl is the committed one), and
 ``--report FILE --results PAGE`` rebuilds the table of every recorded row into
-PAGE's ``learning_curve`` block, so the table in docs/RESULTS.md is generated,
-never pasted.
+PAGE's ``learning_curve`` block, so the table in
+docs/investigations/cpu-preset.md is generated, never pasted.
 """
 
 import argparse

@@ -4,11 +4,10 @@ Whether more training pulls the no-move controllers' BDs together.
 Run as ``python -m raed_ros.experiment.no_move_training``. RAED's encoder sees
 the controller, so controllers that all miss the puck can keep BDs apart, and
 AURORA's novelty rule then fills a collection with them in about the share of
-BD space they hold (docs/RESULTS.md, "where RAED puts the controllers that
-miss the puck"). The paper trains on the whole collection for up to 5000
-epochs; the CPU preset trains far less. This study asks, outside AURORA,
-whether training to a lower prediction error shrinks the no-move
-controllers' part of BD space:
+BD space they hold (docs/investigations/no-move-map.md). The paper trains on
+the whole collection for up to 5000 epochs; the CPU preset trains far less.
+This study asks, outside AURORA, whether training to a lower prediction error
+shrinks the no-move controllers' part of BD space:
 
 ``controllers`` random controllers (uniform in the genotype's unit cube) run
 once in the preset's cell at ``stochasticity`` (each episode's distraction
