@@ -342,6 +342,11 @@ class RecorderNode(Node):
     def close(self):
         """Take what is still queued and complete the bag (every recorded topic listed)."""
         self.record_queued()
+        # Every message on disk first: resolving the run config can wait for torch's
+        # import (seconds on a loaded machine), past the launcher's grace, and a SIGKILL
+        # then would lose the messages since the last flush (raed repair-bag restores
+        # what was flushed, never what was not).
+        self.bag.flush()
         if not self.run_config_resolved:
             self._imports.join(timeout=IMPORT_WAIT_S)
             self.resolve_run_config()
