@@ -59,6 +59,10 @@ def test_aurora_runs_on_the_live_stand_in_through_the_bridge(ros_world, tmp_path
         record='mcap' if camera_truth else None, record_camera=camera_truth)
     graph = ros_world.launch(commands)
     status = graph.wait(GRAPH_TIMEOUT_S)
+    # The run is over when aurora_node exits; its peers, the recorder among them, are
+    # stopped (as raed cell does) before their files are read: the recorder completes its
+    # bag only then (a bag read before held 7 of its 8 observations in a CI run).
+    graph.stop()
     log = '\n'.join(ros_world.lines[-80:])
     assert status == 0, log
     for name in ('collection.npz', 'metrics.csv', 'summary.json', 'model.pt'):
