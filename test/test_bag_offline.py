@@ -228,3 +228,57 @@ def test_a_run_stopped_mid_iteration_reports_its_complete_iterations_only(record
     else:      # stopped in the first iteration: nothing complete, every metric null
         assert summary['collection_size'] == 0
         assert summary['metrics'] and set(summary['metrics'].values()) == {None}
+
+
+def test_a_killed_recorder_without_a_run_id_keeps_results_written_before_their_command(
+        recorded_run, tmp_path):
+    # A recorder started by hand (no run_id in its bag) writes what one poll took topic
+    # by topic: an episode's observation can precede its command in the file, even with
+    # the same stamp. The run is still the one of the earliest command, and nothing of
+    # it is dropped as another run's.
+    run = tmp_path / 'hand_recorded'
+    run.mkdir()
+    for name in ('config.yaml', 'metrics.csv'):
+        shutil.copy(recorded_run / name, run / name)
+    with reader.open_bag(recorded_run / 'bag') as bag:
+        messages = list(bag.messages())
+        topics, custom = bag.topics, dict(bag.custom_data)
+    custom.pop('raed_ros.run_id', None)
+    first_command = next(i for i, m in enumerate(messages) if m[0] == '/controller_targets')
+    first_observation = next(i for i, m in enumerate(messages) if m[0] == '/observation')
+    observation = messages.pop(first_observation)
+    messages.insert(first_command, (observation[0], messages[first_command][1], observation[2]))
+    with writer.BagWriter(run / 'bag', 'mcap', custom) as copy:
+        for topic in topics.values():
+            copy.add_topic(topic.name, topic.msgtype, topic.offered_qos)
+        for topic, stamp, data in messages:
+            copy.write(topic, stamp, data)
+    (run / 'bag' / 'metadata.yaml').unlink()       # as a recorder killed with SIGKILL
+    with reader.open_bag(run / 'bag') as bag:
+        assert bag.recovered and 'raed_ros.run_id' not in bag.custom_data
+        assert next(t for t, _, _ in bag.messages()) == '/observation'
+    status, summary = analyze.analyze(run, tmp_path / 'analysis', figures_on=False,
+                                      log=lambda line: None)
+    assert status == 0 and summary['matches_metrics_csv'], summary['differences']
+    assert summary['iterations'] == 3 and summary['messages'].get('other_run', 0) == 0
+
+
+@pytest.mark.parametrize('storage', ['mcap', 'sqlite3'])
+def test_a_recovered_bag_gives_its_messages_in_the_order_the_closed_one_does(tmp_path, storage):
+    path = tmp_path / 'bag'
+    written = [('/a', 5), ('/b', 3), ('/a', 3), ('/b', 1), ('/a', 9), ('/b', 9)]
+    with writer.BagWriter(path, storage, {'raed_ros.seed': '1'}) as bag:
+        for topic in ('/a', '/b'):
+            bag.add_topic(topic, 'std_msgs/msg/String')
+        for i, (topic, stamp) in enumerate(written):
+            bag.write(topic, stamp, b'\x00\x01\x00\x00\x02\x00\x00\x00' + bytes([65 + i, 0]))
+    copy = tmp_path / 'killed'
+    shutil.copytree(path, copy)
+    (copy / 'metadata.yaml').unlink()
+    with reader.open_bag(path) as closed, reader.open_bag(copy) as recovered:
+        assert not closed.recovered and recovered.recovered
+        order = list(closed.messages())
+        assert list(recovered.messages()) == order
+    # By receive time, ties in the order written.
+    assert [(t, s) for t, s, _ in order] == [('/b', 1), ('/b', 3), ('/a', 3), ('/a', 5),
+                                             ('/a', 9), ('/b', 9)]

@@ -9,7 +9,7 @@ A message that does not decode is counted and reported, never fatal.
 
 Episode ids on the wire carry the run's tag (:mod:`raed_ros.run_identity`);
 the index keeps only the recorded run's messages (its ``raed_ros.run_id``, or
-the tag of the first command recorded), keyed by local id, so a recorder that
+the tag of the earliest-received command), keyed by local id, so a recorder that
 also heard another run on its domain changes nothing. Bags of format
 ``raed_ros.bag/1`` (before the tags) have untagged ids and clean ids from 10**15.
 """
@@ -65,13 +65,36 @@ class _RunFilter:
         run_id = custom_data.get('raed_ros.run_id', '')
         self.tag = run_identity.parse_run_id(run_id) if run_id else None
 
-    def local(self, episode_id, command=False):
+    def find_tag(self, bag, namespace):
+        """
+        Without a recorded run id: take the tag of the earliest-received command.
+
+        Found before anything is indexed, not at the first command met while
+        indexing: a recorder writes what one poll took topic by topic, so a
+        result can come before its command in the file (and with equal stamps
+        in time order too), and would be dropped as another run's.
+        """
+        if self.legacy or self.tag is not None:
+            return
+        names = [n for n in bag.topics
+                 if graph.relative(n, namespace) in (topics.CONTROLLER_TARGETS,
+                                                     topics.CLEAN_TARGETS)]
+        first = None
+        for _, stamp, data in bag.messages(names):
+            try:
+                episode_id = messages.joint_state(data)[0]
+            except (ValueError, KeyError, TypeError):
+                continue       # counted as undecodable by the index
+            if first is None or stamp < first[0]:
+                first = (stamp, run_identity.split_id(episode_id)[0])
+        if first is not None:
+            self.tag = first[1]
+
+    def local(self, episode_id):
         if self.legacy:
             return (episode_id - LEGACY_CLEAN_EPISODE_IDS + CLEAN_EPISODE_IDS
                     if episode_id >= LEGACY_CLEAN_EPISODE_IDS else episode_id)
         tag, local = run_identity.split_id(episode_id)
-        if self.tag is None and command:
-            self.tag = tag     # no run id recorded: the run of the first command
         return local if tag == self.tag else None
 
 
@@ -97,6 +120,7 @@ def index(bag):
     episodes = Episodes()
     episodes.recorded = recorded_topics(bag, namespace)
     run = _RunFilter(bag.custom_data)
+    run.find_tag(bag, namespace)
     for topic, stamp, data in bag.messages():
         name = graph.relative(topic, namespace)
         if name not in graph.TOPICS:
@@ -112,8 +136,8 @@ def index(bag):
 
 
 def _add(episodes, name, stamp, data, run):
-    def keep(table, episode_id, value, command=False):
-        local = run.local(episode_id, command)
+    def keep(table, episode_id, value):
+        local = run.local(episode_id)
         if local is None:
             episodes.counts['other_run'] += 1
         else:
@@ -123,7 +147,7 @@ def _add(episodes, name, stamp, data, run):
         episode_id, _, angles = messages.joint_state(data)
         table = episodes.commands if name == topics.CONTROLLER_TARGETS else \
             episodes.clean_commands
-        keep(table, episode_id, angles, command=True)
+        keep(table, episode_id, angles)
     elif name == topics.OBSERVATION:
         episode_id, observation = messages.image(data)
         keep(episodes.observations, episode_id, observation)

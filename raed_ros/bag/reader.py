@@ -54,7 +54,13 @@ class Bag:
     _reader: object = dataclasses.field(default=None, repr=False)
 
     def messages(self, topics=None):
-        """Yield ``(topic, receive time ns, serialized bytes)`` in file order."""
+        """
+        Yield ``(topic, receive time ns, serialized bytes)`` in receive-time order.
+
+        Closed or recovered alike (rosbags orders a closed bag by time; a
+        recovered one is sorted, ties in file order), so an analysis of a
+        recovered bag meets the messages in the order a closed one gives.
+        """
         wanted = None if topics is None else set(topics)
         if self._reader is not None:
             connections = [c for c in self._reader.connections
@@ -248,10 +254,14 @@ def _scan(data, scanned):
             return
 
 
+def _stamp(message):
+    return message[1]
+
+
 def _recover_mcap(path, file):
     """Scan an MCAP file record by record, without its summary section."""
     scanned = Scanned()
-    messages = list(scan_mcap(file, scanned))
+    messages = sorted(scan_mcap(file, scanned), key=_stamp)
     topics = {t.name: t for t in scanned.channels.values()}
     return Bag(path, 'mcap', sidecar_data(path), topics, True, _messages=messages)
 
@@ -273,6 +283,7 @@ def _recover_sqlite(path, file):
                     messages.append((name, stamp, bytes(data)))
     except sqlite3.Error as error:
         raise BagError(f'{file}: unreadable sqlite3 bag: {error}') from None
+    messages.sort(key=_stamp)
     custom = sidecar_data(path)
     if custom.get('raed_ros.compression') == 'zstd':   # rosbag2's per-message compression
         messages = [(name, stamp, _decompress('zstd', data)) for name, stamp, data in messages]
