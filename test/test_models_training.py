@@ -138,3 +138,24 @@ def test_a_long_fit_says_where_it_is(monkeypatch):
     monkeypatch.setattr(representation, 'TRAINING_PROGRESS_S', 3600.0)
     rep.fit(controllers, images)
     assert len(lines) == 3                           # none due within an hour
+
+
+@pytest.mark.parametrize('given, expected', [(None, '10000'), ('250', '250')])
+def test_the_package_sets_libgomps_spin_count_before_torch_unless_given(given, expected):
+    # libgomp reads GOMP_SPINCOUNT once, when torch loads it: importing raed_ros
+    # first must set it, and leave a value the user chose alone.
+    import os
+    import subprocess
+    import sys
+    env = {k: v for k, v in os.environ.items() if k != 'GOMP_SPINCOUNT'}
+    if given is not None:
+        env['GOMP_SPINCOUNT'] = given
+    script = ('import os, sys\n'
+              'from raed_ros.models import make_representation, TrainingConfig\n'
+              'make_representation("ae", "object_arrangement", TrainingConfig())\n'
+              'assert "torch" in sys.modules\n'
+              'print(os.environ["GOMP_SPINCOUNT"])\n')
+    done = subprocess.run([sys.executable, '-c', script], env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.strip() == expected

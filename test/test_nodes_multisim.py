@@ -179,17 +179,21 @@ def test_raed_cell_respawns_its_only_simulator_and_completes_the_same_collection
     assert ros_world.log_contains('simulator_node was killed by SIGKILL; respawning it')
 
 
-def test_peers_get_their_priority_back_once_the_main_node_is_ready(tmp_path):
+@pytest.mark.parametrize('mark', ['started', 'ready'])
+def test_peers_get_their_priority_back_once_the_main_node_has_started(tmp_path, mark):
     # Niceness is per thread on Linux: the peer's threads made while it ran
-    # at +10 (the middleware's, a pool's) must get our priority back too.
+    # at +10 (the middleware's, a pool's) must get our priority back too. The
+    # main node's start-up done (it waits for its peers) is enough: the graph
+    # is ready only once the peers are, and at +10 on a busy machine they crawl.
     from raed_ros.nodes import launcher
+    said = launcher.STARTED_MARK if mark == 'started' else launcher.READY_MARK
     if os.geteuid() != 0:
         pytest.skip('giving priority back needs root (CAP_SYS_NICE)')
     go, lowered, threaded = tmp_path / 'go', tmp_path / 'lowered', tmp_path / 'threaded'
     main = [sys.executable, '-c',
             'import os, sys, time\n'
             f'while not os.path.exists({str(go)!r}): time.sleep(0.05)\n'
-            f'print("{launcher.READY_MARK}; starting", flush=True)\n'
+            f'print("{said} (simulator)", flush=True)\n'
             'time.sleep(60)\n']
     peer = [sys.executable, '-c',
             'import os, threading, time\n'

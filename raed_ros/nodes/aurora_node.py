@@ -24,7 +24,7 @@ after the start keeps the checkpoint.
 from diagnostic_msgs.msg import DiagnosticArray
 from raed_ros import lifeline, run_identity
 from raed_ros.contract import topics
-from raed_ros.nodes import convert, episode_client, qos, runtime
+from raed_ros.nodes import convert, episode_client, launcher, qos, runtime
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
@@ -185,6 +185,9 @@ def drive(node, recorder, search, stop):
     """Run iterations until the budget is spent or a stop is requested; return status."""
     from raed_ros.aurora.runner import Interrupted, run_iteration
     logger = node.get_logger()
+    # The launcher gives the peers their priority back at this line (launcher.STARTED_MARK).
+    logger.info(f'{launcher.STARTED_MARK} (simulator and distraction nodes, up to '
+                f'{node.params["graph_wait_s"]:g} s)')
     if not node.client.wait_for_graph():
         if stop:
             return 0

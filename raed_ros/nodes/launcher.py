@@ -14,15 +14,18 @@ The peers of the main node (simulator, distraction) run at a lower CPU
 priority (``PEER_NICENESS``). They start together with the AURORA node, and
 on a small machine the simulator's workers booting took CPU from the AURORA
 node's own start-up (importing torch, building the search), which is what the
-run waits for; the peers are ready seconds before it anyway. While episodes
-run, the AURORA node mostly waits, so the workers keep the cores. The
-children stay in our session (a new session per child would also be a new
-scheduling group, where niceness does not reach). Only until the main node
-says it is ready (``READY_MARK`` in its output): then the peers and their
-workers get our niceness back, since at +10 any competing process on the
-machine starved the part that does the work (the graph's overhead under
-load). Giving priority back needs CAP_SYS_NICE (root); without it the peers
-stay at +10 and the launcher says so once.
+run waits for. While episodes run, the AURORA node mostly waits, so the
+workers keep the cores. The children stay in our session (a new session per
+child would also be a new scheduling group, where niceness does not reach).
+Only until the main node has done its own start-up (``STARTED_MARK``: it now
+waits for its peers) or says the graph is ready (``READY_MARK``), whichever
+comes first: then the peers and their workers get our niceness back, since at
++10 any competing process on the machine starves them. Waiting for
+``graph ready`` was circular on a loaded machine: the graph is ready when the
+peers are, and at +10 beside two busy processes the simulator took ~9 s to
+boot (under 2 s at our priority) while the AURORA node sat waiting for it.
+Giving priority back needs CAP_SYS_NICE (root); without it the peers stay at
++10 and the launcher says so once.
 
 Niceness on Linux belongs to each thread, not to the process: setpriority on
 a pid changes only the thread with that id, and a thread starts with its
@@ -60,6 +63,8 @@ STOP_DEADLINE_S = MAIN_GRACE_S + SIGTERM_GRACE_S + KILL_WAIT_S
 PEER_NICENESS = 10
 # What the main node prints once its graph is up (aurora_node's "graph ready; ...").
 READY_MARK = 'graph ready'
+# aurora_node's start-up is done and it waits for its peers (logged before READY_MARK).
+STARTED_MARK = 'waiting for the graph'
 # How often wait() looks at the peers and the stop request.
 WAIT_POLL_S = 0.1
 # A node stopped (SIGSTOP, a debugger, ^Z) this long is reported by name ...
@@ -222,7 +227,7 @@ class ProcessGraph:
         self.optional = set(optional)
         self.abandoned = set()   # optional peers that died and stay dead
         self.stopping = False
-        self.ready = False       # the main node reported ready: peers run at our priority
+        self.ready = False       # the main node started or is ready: peers at our priority
         self.main_stopped_s = main_stopped_s
         self.stopped_since = {}  # node -> when it was first seen stopped
         self.reported = set()    # nodes reported stopped (and not resumed since)
@@ -261,12 +266,13 @@ class ProcessGraph:
         for raw in iter(process.stdout.readline, b''):
             line = raw.decode(errors='replace').rstrip()
             self.sink(f'[{name}] {line}')
-            if name == self.main and not self.ready and READY_MARK in line:
+            if name == self.main and not self.ready and (STARTED_MARK in line
+                                                         or READY_MARK in line):
                 self._restore_peers()
         process.stdout.close()
 
     def _restore_peers(self):
-        """Give every thread of the peers and their workers our niceness back (main is ready)."""
+        """Give every thread of the peers and their workers our niceness back (main started)."""
         self.ready = True
         if not self.peer_niceness:
             return
