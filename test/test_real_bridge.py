@@ -63,6 +63,7 @@ class FakeCell:
         self.grey = False
         self.reset_answer, self.resets = True, 0
         self.stamp_offset_s = 0.0                     # a camera on another clock
+        self.joint_offset_s = 0.0                     # joint_states stamped this far off
         self.sim_time = sim_time                      # publish /clock from here when set
         self.service = self.node.create_service(Trigger, 'reset_scene', self.on_reset)
         self.node.create_timer(0.03, self.tick)
@@ -98,7 +99,7 @@ class FakeCell:
             angle = math.sin(time.monotonic())
             state = JointState(name=[f'joint_{i}' for i in range(1, 5)],
                                position=[angle, 0.0, 0.0, 0.0])
-            state.header.stamp = stamp
+            state.header.stamp = (self.now() + Duration(seconds=self.joint_offset_s)).to_msg()
             self.joints.publish(state)
         if self.encoding is None:
             return
@@ -339,3 +340,22 @@ def test_raed_operator_shows_the_state_sends_scene_ready_and_saves_a_frame(
         if operator.poll() is None:
             operator.kill()
             operator.wait(timeout=10)
+
+
+def test_the_bridge_acts_only_on_a_pose_stamped_after_the_reset(ros_world):
+    # A joint_states published before a fast reset can arrive after its answer: a
+    # position stream starting from that pose would first drive the arm back to
+    # where the last episode left it. Poses stamped before the reset are not acted on.
+    fake = FakeCell(ros_world, sim_time=100.0)
+    fake.joint_offset_s = -50.0            # every pose stamped long before any reset
+    start_bridge(ros_world, use_sim_time=True)
+    connect(ros_world, fake)
+    fake.send(0)
+    status = outcome(ros_world, fake, 0)
+    assert status and 'joint_states stamped after it' in status, status
+    assert "is the arm's clock behind ours?" in status
+    assert fake.arm_commands == []          # nothing was sent from the old pose
+    fake.joint_offset_s = 0.0
+    fake.send(1)
+    assert outcome(ros_world, fake, 1) is None, fake.statuses[1]   # an observation
+    assert fake.arm_commands

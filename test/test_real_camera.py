@@ -97,3 +97,48 @@ def test_bad_camera_parameters_stop_the_node_naming_them(ros_world, parameters, 
                              main='live_cell_node')
     assert graph.wait(EXIT_WAIT_S) == 2, '\n'.join(ros_world.lines[-20:])
     assert ros_world.log_contains(message), '\n'.join(ros_world.lines[-20:])
+
+
+def test_the_stand_in_drops_arm_commands_sent_before_its_reset(ros_world):
+    # The stand-in's reset is instant; a real cell's is a homing routine that owns the
+    # arm, so commands of the last episode still queued when it starts never move the
+    # arm afterwards. Here three position commands queue while the cell is stopped, the
+    # reset is asked for behind them, and the cell goes on: whatever its executor takes
+    # first, the arm must stay home after the reset.
+    import os
+    import signal
+    import time
+    from std_msgs.msg import Float64MultiArray
+    from std_srvs.srv import Trigger
+    from sensor_msgs.msg import JointState
+    graph = ros_world.launch({'live_cell_node': node_command(
+        'live_cell_node', dict(CELL, real_time_factor=1.0, joint_state_hz=50.0))},
+        main='live_cell_node')
+    node = ros_world.node('stale_commands_test')
+    commands = node.create_publisher(Float64MultiArray, 'forward_position_controller/commands',
+                                     10)
+    reset = node.create_client(Trigger, 'reset_scene')
+    states = []
+    node.create_subscription(JointState, 'joint_states', states.append, 10)
+    ros_world.spin_until(lambda: commands.get_subscription_count() > 0
+                         and reset.service_is_ready() and states, FRAME_WAIT_S, 'the cell')
+    cell = graph.processes['live_cell_node'].pid
+    os.kill(cell, signal.SIGSTOP)
+    try:
+        for angle in (0.5, 1.0, 1.5):
+            commands.publish(Float64MultiArray(data=[angle, -angle, angle, -angle]))
+        answer = reset.call_async(Trigger.Request())
+        out = time.monotonic() + 0.3       # let the middleware put them on the wire
+        while time.monotonic() < out:
+            ros_world.executor.spin_once(timeout_sec=0.05)
+    finally:
+        os.kill(cell, signal.SIGCONT)
+    ros_world.spin_until(answer.done, 30.0, 'the reset')
+    assert answer.result().success
+    after = len(states)
+    ros_world.spin_until(lambda: len(states) >= after + 40, 60.0, 'joint_states after it')
+    # 0.8 s of sim time after the reset: a stale command would have turned the arm by now.
+    assert np.abs(np.array(states[-1].position)).max() < 0.02, states[-1].position
+    commands.publish(Float64MultiArray(data=[0.5, -0.5, 0.5, -0.5]))
+    ros_world.spin_until(lambda: abs(states[-1].position[0]) > 0.1, 60.0,
+                         'the arm following a command sent after the reset')

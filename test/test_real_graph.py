@@ -232,3 +232,26 @@ def test_the_real_cell_template_runs_on_the_stand_in_with_an_operator(ros_world,
     assert int(row['rejected']) == 0, log                  # every controller fits the arm
     assert len(asked) == 4                                  # one reset per episode
     assert not ros_world.log_contains('refused'), log
+
+
+def test_raed_bench_real_compares_the_position_stream_with_the_simulator_driven_alike(
+        ros_world):
+    # The forward-position stream ramps each stage's line (at most max_joint_speed):
+    # the arm takes another path than the stage schedule's, so the benchmark's
+    # reference is the simulator driven by that stream. Through the graph at real
+    # time the observations must match it (a median IoU of 0.56 while commands of the
+    # last episode still moved the arm after the reset).
+    import os
+    import subprocess
+    import sys
+    done = subprocess.run(
+        [sys.executable, '-m', 'raed_ros.cli', 'bench', 'real', '--scenario',
+         'object_arrangement', '--arm-interface', 'forward_position', '--episodes', '2',
+         '--real-time-factor', '1', '--timeout', '120'],
+        env=dict(os.environ, **ros_world.env), capture_output=True, text=True, timeout=240)
+    assert done.returncode == 0, done.stderr[-3000:]
+    lines = [json.loads(line) for line in done.stdout.splitlines() if line.startswith('{')]
+    episodes = [line for line in lines if 'episode' in line]
+    assert [e['outcome'] for e in episodes] == ['ok', 'ok'], episodes
+    assert min(e['iou_with_simulator'] for e in episodes) >= 0.8, episodes
+    assert lines[-1]['summary']['episodes_per_s'] > 0

@@ -13,9 +13,16 @@ and sim seconds per wall second over the same span (read from /clock). With
 lets it, so the factor is what this machine reaches. The cell runs without
 distraction, and each episode line gives the IoU of the observation with the
 simulator's for the same controller (thresholded at 0.5), so a graph too slow
-for its camera (frames lost) shows. The bridge knows the 640 x 480 calibration's
-camera matrix (``corners_camera_k``), so other sizes and aspects get their corners
-through the intrinsics (``--no-intrinsics``: the preflight refuses another aspect).
+for its camera (frames lost) shows. The simulator's reference moves the arm as
+the arm interface does: the stage schedule (``joint_trajectory``: the
+simulator's episode itself), or the bridge's forward-position stream, whose
+steps ramp each stage's line at ``command_rate_hz`` and at most
+``max_joint_speed`` (:func:`streamed_observation`: a live cell stepped in this
+process, the commands applied at their due times): that arm takes another
+path than the stage schedule's, and pushes the objects elsewhere. The bridge
+knows the 640 x 480 calibration's camera matrix (``corners_camera_k``), so other
+sizes and aspects get their corners through the intrinsics (``--no-intrinsics``:
+the preflight refuses another aspect).
 """
 
 import json
@@ -115,17 +122,58 @@ def _measure(args, log):
     finally:
         node.destroy_node()
         rclpy.shutdown()
-    from raed_ros.cell import run_episode
     for episode_id in sorted(results):
         at, outcome = results[episode_id]
         record = {'episode': episode_id, 'done_after_s': round(at - started, 3),
                   'outcome': outcome}
         if episode_id in observations:
             a = observations[episode_id] > 0.5
-            b = run_episode(args.scenario, controllers[episode_id]).observation > 0.5
+            b = reference_observation(args, controllers[episode_id]) > 0.5
             record['iou_with_simulator'] = round(float((a & b).sum() / max((a | b).sum(), 1)), 4)
         log(record)
     return wall, sim, sum(1 for _, o in results.values() if o == 'ok')
+
+
+def streamed_observation(scenario, controller, rate_hz=None, max_speed=None, config=None):
+    """
+    Return the observation of ``controller`` driven by the bridge's forward-position stream.
+
+    A distraction-free live cell stepped in this process from the home pose, each
+    stream step applied at its due time (the bridge's defaults for the rate and
+    the speed limit, the paper's joint range), observed by the simulator's camera.
+    """
+    from raed_ros import paper
+    from raed_ros.bridge.commands import PositionStream
+    from raed_ros.cell import camera, CellConfig, live
+    from raed_ros.nodes.episode_bridge_node import NODE_PARAMETERS
+    config = CellConfig() if config is None else config
+    rate_hz = NODE_PARAMETERS['command_rate_hz'] if rate_hz is None else rate_hz
+    max_speed = NODE_PARAMETERS['max_joint_speed'] if max_speed is None else max_speed
+    stream = PositionStream(live.stage_points(scenario, controller, config),
+                            [0.0] * paper.NUM_JOINTS, rate_hz, max_speed)
+    cell = live.LiveCell(scenario, config)
+    try:
+        positions = [cell.scene()[1]]
+        for step in range(config.steps):
+            angles = stream.due(step * config.dt)
+            if angles is not None:
+                cell.command(angles)
+            cell.step()
+            positions.append(cell.scene()[1])
+    finally:
+        cell.close()
+    paths = np.asarray(positions, dtype=np.float64)
+    if scenario == 'air_hockey':
+        return camera.long_exposure([paths[:, i] for i in range(paths.shape[1])])
+    return camera.snapshot(paths[-1])
+
+
+def reference_observation(args, controller):
+    """Return the simulator's observation of ``controller`` as ``--arm-interface`` moves it."""
+    if args.arm_interface == 'forward_position':
+        return streamed_observation(args.scenario, controller)
+    from raed_ros.cell import run_episode
+    return run_episode(args.scenario, controller).observation
 
 
 def main(args):

@@ -136,6 +136,7 @@ class Episode:
         self.start_s = None
         self.start_wall = None
         self.reset_done = None        # wall clock; targets are checked from a later joint_states
+        self.reset_clock = None       # our clock then: the pose must be stamped after it
 
 
 class Frame:
@@ -644,20 +645,39 @@ class EpisodeBridgeNode(Node):
         """Go on after a reset: wait for a joint_states from after it, then act."""
         episode.phase = 'joints'
         episode.reset_done = time.monotonic()
+        episode.reset_clock = self.now_s()
         episode.deadline = episode.reset_done + self.params['arm_timeout_s']
         self.publish_state('running', f'episode {episode.id}: running', episode=episode.id)
         self.step_joints(episode)
 
     def step_joints(self, episode):
-        """Act once the arm's pose (and, the first time, a frame) after the reset is in."""
+        """
+        Act once the arm's pose (and, the first time, a frame) after the reset is in.
+
+        The pose must be received after the reset and stamped after it (our
+        clock then; an unstamped driver's 0 is taken as it comes): a
+        joint_states published before a fast reset can arrive after its
+        answer, and a stream of position commands starting from that old pose
+        would first drive the arm back to where the last episode left it.
+        """
         frame_in = self.scene_checked or (self.latest_image is not None
                                           and self.latest_image[0] > episode.reset_done)
-        if self.joint_wall is not None and self.joint_wall > episode.reset_done and frame_in:
+        received = self.joint_wall is not None and self.joint_wall > episode.reset_done
+        stamped_after = received and (not self.joint_stamp_s
+                                      or self.joint_stamp_s >= episode.reset_clock)
+        if stamped_after and frame_in:
             if not self.scene_checked:
                 self.check_scene(episode)
             self.start_act(episode)
         elif time.monotonic() > episode.deadline:
-            what = 'joint_states' if frame_in else 'camera frame'
+            if not frame_in:
+                what = 'camera frame'
+            elif received:
+                what = (f'joint_states stamped after it (the latest is stamped '
+                        f'{self.joint_stamp_s:.3f} s, our clock at the reset read '
+                        f"{episode.reset_clock:.3f} s: is the arm's clock behind ours?)")
+            else:
+                what = 'joint_states'
             self.fail(episode, f'arm timeout: no {what} within '
                       f'{self.params["arm_timeout_s"]} s after the reset')
 

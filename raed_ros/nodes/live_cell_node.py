@@ -115,6 +115,8 @@ class LiveCellNode(Node):
                                  self.on_trajectory, QoSProfile(depth=10))
         self.create_subscription(Float64MultiArray, f'{p["position_controller"]}/commands',
                                  self.on_positions, QoSProfile(depth=10))
+        self.reset_ns = 0          # wall clock of the latest reset (commands sent before: dropped)
+        self.stale_commands = 0
         self.create_service(Trigger, 'reset_scene', self.on_reset)
         self.info = self._camera_info()
         self.get_logger().info(
@@ -180,8 +182,28 @@ class LiveCellNode(Node):
                                  f'[-pi, pi]')
         return ordered
 
-    def on_trajectory(self, msg):
+    def sent_before_reset(self, info, what):
+        """
+        Return True (and count it) for an arm command published before the latest reset.
+
+        A reset here is instant; on a real cell it is a homing routine that owns
+        the arm for seconds, so a command of the last episode still in flight
+        when it starts is overridden by it. Applied after the instant reset, it
+        would swing the arm back towards the last episode's pose. The source
+        timestamp is the publisher's wall clock (one machine, or synchronised).
+        """
+        sent = info.get('source_timestamp') if isinstance(info, dict) else None
+        if not sent or sent >= self.reset_ns:
+            return False
+        self.stale_commands += 1
+        self.get_logger().debug(f'dropped a {what} sent before the reset '
+                                f'({self.stale_commands} so far)')
+        return True
+
+    def on_trajectory(self, msg, info):
         """Follow a JointTrajectory (start at its stamp, now when zero); log and drop a bad one."""
+        if self.sent_before_reset(info, 'joint trajectory'):
+            return
         try:
             points = [(p.time_from_start.sec + p.time_from_start.nanosec * 1e-9,
                        self._ordered(msg.joint_names, p.positions, f'point {i}'))
@@ -191,8 +213,10 @@ class LiveCellNode(Node):
         except ValueError as error:
             self.get_logger().warning(f'dropped joint trajectory: {error}')
 
-    def on_positions(self, msg):
+    def on_positions(self, msg, info):
         """Set the joint targets now (joint_names order); log and drop a bad command."""
+        if self.sent_before_reset(info, 'position command'):
+            return
         try:
             self.cell.command(self._ordered(self.joint_names, msg.data, 'position command'))
         except ValueError as error:
@@ -201,6 +225,7 @@ class LiveCellNode(Node):
     def on_reset(self, request, response):
         """Put the scene back at its start with this reset's own distraction."""
         distraction = self.cell.reset()
+        self.reset_ns = time.time_ns()
         response.success = True
         response.message = (f'scene reset {self.cell.resets - 1}; distraction: '
                             f'{distraction.kind if distraction else "none"}')
