@@ -140,11 +140,13 @@ def streamed_observation(scenario, controller, rate_hz=None, max_speed=None, con
 
     A distraction-free live cell stepped in this process from the home pose, each
     stream step applied at its due time (the bridge's defaults for the rate and
-    the speed limit, the paper's joint range), observed by the simulator's camera.
+    the speed limit, the paper's joint range), observed as the simulator observes
+    an episode (:func:`raed_ros.cell.episode.observation_of`).
     """
     from raed_ros import paper
     from raed_ros.bridge.commands import PositionStream
-    from raed_ros.cell import camera, CellConfig, live
+    from raed_ros.cell import CellConfig, live
+    from raed_ros.cell.episode import observation_of
     from raed_ros.nodes.episode_bridge_node import NODE_PARAMETERS
     config = CellConfig() if config is None else config
     rate_hz = NODE_PARAMETERS['command_rate_hz'] if rate_hz is None else rate_hz
@@ -163,9 +165,7 @@ def streamed_observation(scenario, controller, rate_hz=None, max_speed=None, con
     finally:
         cell.close()
     paths = np.asarray(positions, dtype=np.float64)
-    if scenario == 'air_hockey':
-        return camera.long_exposure([paths[:, i] for i in range(paths.shape[1])])
-    return camera.snapshot(paths[-1])
+    return observation_of(scenario, [paths[:, i] for i in range(paths.shape[1])])
 
 
 def reference_observation(args, controller):

@@ -102,6 +102,18 @@ def simulate(scenario, controller, distraction, config):
     return [recorded[:, i] for i in range(recorded.shape[1])], stride
 
 
+def observation_of(scenario, paths):
+    """
+    Return the observation of an episode from every object's path, a list of (M, 2) arrays.
+
+    Air hockey's long exposure of the whole paths (start, then every physics
+    step), the arrangement's snapshot of where the objects end.
+    """
+    if scenario == 'air_hockey':
+        return camera.long_exposure(paths)
+    return camera.snapshot(np.array([p[-1] for p in paths]))
+
+
 def _outcome(scenario, paths, path_stride, distraction, config):
     spec = scenario_spec(scenario)
     ours = paths[:spec.n_objects]
@@ -111,9 +123,7 @@ def _outcome(scenario, paths, path_stride, distraction, config):
     if scenario == 'air_hockey':
         stride = config.steps // config.trajectory_samples // path_stride
         trajectory = ours[0][stride::stride].copy()
-        observation = camera.long_exposure(paths)
-    else:
-        observation = camera.snapshot(np.array([p[-1] for p in paths]))
+    observation = observation_of(scenario, paths)
     truth = GroundTruth(final_positions=final, trajectory=trajectory, moved=moved,
                         distraction=distraction)
     return Episode(observation=observation, ground_truth=truth)

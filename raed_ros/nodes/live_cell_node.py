@@ -192,7 +192,7 @@ class LiveCellNode(Node):
         would swing the arm back towards the last episode's pose. The source
         timestamp is the publisher's wall clock (one machine, or synchronised).
         """
-        sent = info.get('source_timestamp') if isinstance(info, dict) else None
+        sent = info.get('source_timestamp')   # rclpy's message info (a dict)
         if not sent or sent >= self.reset_ns:
             return False
         self.stale_commands += 1
